@@ -20,7 +20,27 @@ FRAME_PATTERN = "frame_{:05d}.png"
 CRF = 18  # x264 constant rate factor: visually lossless for flat-shaded pictures
 
 
-class Mp4Writer:
+class _StagedSink:
+    """A sink written beside its destination: ``close`` moves it into place, ``discard``
+    drops it; as a context manager, an exception discards."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def discard(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.discard()
+
+
+class Mp4Writer(_StagedSink):
     """Stream RGB frames (height, width, 3) uint8 into an MP4, moved onto ``path`` on close."""
 
     def __init__(self, path: str | Path, *, width: int, height: int, fps: float) -> None:
@@ -63,15 +83,6 @@ class Mp4Writer:
             self._writer = None
         self.temporary.unlink(missing_ok=True)
 
-    def __enter__(self) -> Mp4Writer:
-        return self
-
-    def __exit__(self, exc_type, exc, traceback) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.discard()
-
 
 def check_frames_dir(path: str | Path) -> Path:
     """Refuse a frames folder that holds anything but earlier frames (they are replaced)."""
@@ -90,7 +101,7 @@ def check_frames_dir(path: str | Path) -> Path:
     return path
 
 
-class PngFolder:
+class PngFolder(_StagedSink):
     """Write frames as ``frame_00000.png`` ... into a new folder that replaces ``path``."""
 
     def __init__(self, path: str | Path) -> None:
@@ -119,12 +130,3 @@ class PngFolder:
 
     def discard(self) -> None:
         shutil.rmtree(self.temporary, ignore_errors=True)
-
-    def __enter__(self) -> PngFolder:
-        return self
-
-    def __exit__(self, exc_type, exc, traceback) -> None:
-        if exc_type is None:
-            self.close()
-        else:
-            self.discard()

@@ -464,20 +464,26 @@ class Trajectory:
         return int(self.time.shape[0])
 
 
+def _attributes_for(h5, path: str | Path, graph) -> dict:
+    """The file's attributes as Python values, after refusing it when ``graph`` (a
+    ``RodGraph`` or None) is not the graph it was computed on."""
+    from rodsim.errors import InputError
+
+    attributes = {k: (v.item() if isinstance(v, np.generic) else v) for k, v in h5.attrs.items()}
+    if graph is not None and attributes.get("graph_digest") != graph.digest():
+        raise InputError(f"{path}: was computed on another graph than the one given; "
+                         "pass the --graph it was run with, or rerun rodsim run")
+    return attributes
+
+
 def read_trajectory(path: str | Path, *, graph=None, frames: slice | None = None) -> Trajectory:
     """Read a trajectory (optionally a slice of its frames).
 
     With ``graph`` given, refuses a trajectory that was computed on another graph.
     """
-    from rodsim.errors import InputError
-
     frames = frames if frames is not None else slice(None)
     with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY) as h5:
-        attributes = {k: (v.item() if isinstance(v, np.generic) else v)
-                      for k, v in h5.attrs.items()}
-        if graph is not None and attributes.get("graph_digest") != graph.digest():
-            raise InputError(f"{path}: was computed on another graph than the one given; "
-                             "pass the --graph it was run with, or rerun rodsim run")
+        attributes = _attributes_for(h5, path, graph)
         node = h5["node"]
         return Trajectory(
             time=h5["time"][frames],
@@ -517,12 +523,6 @@ class TrajectoryFrames:
 @contextlib.contextmanager
 def open_trajectory(path: str | Path, *, graph=None):
     """Open a trajectory lazily; yields ``TrajectoryFrames``. Same checks as ``read_trajectory``."""
-    from rodsim.errors import InputError
-
     with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY) as h5:
-        attributes = {k: (v.item() if isinstance(v, np.generic) else v)
-                      for k, v in h5.attrs.items()}
-        if graph is not None and attributes.get("graph_digest") != graph.digest():
-            raise InputError(f"{path}: was computed on another graph than the one given; "
-                             "pass the --graph it was run with, or rerun rodsim run")
+        attributes = _attributes_for(h5, path, graph)
         yield TrajectoryFrames(h5, attributes)
