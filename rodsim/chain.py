@@ -531,11 +531,26 @@ class ChainStepper:
                            chain.relative, chain.rest_frame, basis.theta, chain.tree_edges,
                            basis.tree_modes, basis.eigenvalue, chain.edge_mass,
                            chain.section_inertia, chain.rest_position)
+        self._work = np.empty(kernels.work_size(chain.node_count, chain.edge_count,
+                                                self.mode_count))
+        width = basis.theta.shape[2]
+        self._no_matrix = np.zeros((chain.tree_count, width, width))
+        self.matrix_count = 0
+        values = {"alpha_m": self.alpha_m, "alpha_f": self.alpha_f, "beta": self.beta,
+                  "gamma": self.gamma, "mass_damping": self.damping.mass,
+                  "stiffness_damping": self.damping.stiffness,
+                  "tolerance": self.solver.tolerance, "refresh": self.refresh,
+                  "max_turn": self.max_turn}
+        self.settings = np.array([values[name] for name in kernels.SETTINGS])
+        # Constant profiles hand back one cached tuple: the loads are then computed once.
+        self._steady_loads = forcing.coefficients(0.0) is forcing.coefficients(1.0)
 
     # -- loads ----------------------------------------------------------------------------------
     def loads(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(force (N, 3) N and moment (N, 3) N m in world axes, follower loads (N, 6) in
         the node frames) at time t."""
+        if self._steady_loads and self._load_value is not None:
+            return self._load_value
         world_c, node_c = self.forcing.coefficients(t)
         key = (tuple(world_c), tuple(node_c))
         if key == self._load_key:
@@ -551,6 +566,7 @@ class ChainStepper:
         value = (np.ascontiguousarray(world[:, :3]), np.ascontiguousarray(world[:, 3:]),
                  follower)
         self._load_key, self._load_value = key, value
+        self._turning_loads = bool(self._has_follower or np.any(value[1]))
         return value
 
     def _world_loads(self, frame: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
@@ -669,39 +685,50 @@ class ChainStepper:
     # -- stepping -------------------------------------------------------------------------------
     def step(self, state: State) -> State:
         """The state one step later. A step whose Newton iterations do not converge is
-        done again as two half steps, and so on down to dt / 2^MAX_SPLIT (a function of
-        the state alone, so a resumed run repeats it bit for bit)."""
-        q1, v1, a1, position, work, converged = self._advance(
-            state.q, state.q_dot, state.q_ddot, state.time, self.dt, 0)
+        done again as two half steps, and so on down to dt / 2^MAX_SPLIT. The Newton
+        matrix (inverted) travels in ``State.solver_matrix``: the step is a function of the
+        state alone, so a resumed run repeats it bit for bit."""
+        position0 = self._cache_value if state.q is self._cache_key else None
+        q1, v1, a1, position, work, converged, inverse = self._advance(
+            state.q, state.q_dot, state.q_ddot, state.solver_matrix, position0, state.time,
+            self.dt, 0)
         self.unconverged_steps += not converged
         self._cache_key, self._cache_value = q1, position
         return State(time=state.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
-                     work=state.work + work)
+                     work=state.work + work, solver_matrix=inverse)
 
-    def _advance(self, q, v, a, time: float, dt: float, depth: int):
-        """(q1, v1, a1, positions (N, 3), work J, converged) after ``dt`` from ``time``."""
+    def _advance(self, q, v, a, inverse, position0, time: float, dt: float, depth: int):
+        """(q1, v1, a1, positions (N, 3), work J, converged, inverse Newton matrices) after
+        ``dt`` from ``time``; ``inverse`` from the step before or None, ``position0`` the
+        positions at q or None."""
         t_alpha = time + (1.0 - self.alpha_f) * dt
         force, moment, follower = self.loads(t_alpha)
-        before, now = self.forcing.coefficients(t_alpha - dt), self.forcing.coefficients(t_alpha)
-        jump = time == 0.0 or depth > 0 or not (np.array_equal(before[0], now[0])
-                                                and np.array_equal(before[1], now[1]))
-        m = self.basis.mode_count
-        q1, v1, a1 = np.empty(m), np.empty(m), np.empty(m)
+        jump = time == 0.0 or depth > 0
+        if not jump and not self._steady_loads:
+            before = self.forcing.coefficients(t_alpha - dt)
+            now = self.forcing.coefficients(t_alpha)
+            jump = not (np.array_equal(before[0], now[0]) and np.array_equal(before[1], now[1]))
+        out = np.empty((3, self.basis.mode_count))
         position = np.empty((self.chain.node_count, 3))
-        frame = np.empty((self.chain.edge_count, 3, 3))
-        used, converged, work = kernels.chain_step(
-            *self._structure, q, v, a, dt, self.alpha_m, self.alpha_f, self.beta, self.gamma,
-            self.damping.mass, self.damping.stiffness, force, moment, follower,
-            self._has_follower, self.solver.tolerance, self.solver.iterations, self.refresh,
-            self.max_turn, jump, q1, v1, a1, position, frame)
+        inverse_out = np.empty_like(self._no_matrix)
+        used, converged, work, renewed = kernels.chain_step(
+            self._structure, q, v, a, dt, self.settings, self.solver.iterations, force,
+            moment, follower, self._has_follower, self._turning_loads, jump,
+            self._no_matrix if inverse is None else inverse, inverse is not None,
+            self._no_matrix if position0 is None else position0, position0 is not None,
+            self._work, out, inverse_out, position)
         self.iteration_count += used
+        self.matrix_count += renewed
+        if not renewed and inverse is None:
+            inverse_out = None
+        q1, v1, a1 = out
         if converged or depth >= MAX_SPLIT:
-            return q1, v1, a1, position, float(work), bool(converged)
-        half = 0.5 * dt
-        q1, v1, a1, _, first, ok = self._advance(q, v, a, time, half, depth + 1)
-        q1, v1, a1, position, second, ok2 = self._advance(q1, v1, a1, time + half, half,
-                                                          depth + 1)
-        return q1, v1, a1, position, first + second, ok and ok2
+            return q1, v1, a1, position, float(work), bool(converged), inverse_out
+        half = 0.5 * dt  # the half steps renew their matrices (jump), and so does the next
+        q1, v1, a1, _, first, ok, _ = self._advance(q, v, a, None, None, time, half, depth + 1)
+        q1, v1, a1, position, second, ok2, _ = self._advance(q1, v1, a1, None, None,
+                                                             time + half, half, depth + 1)
+        return q1, v1, a1, position, first + second, ok and ok2, None
 
     # -- what a state looks like ----------------------------------------------------------------
     def positions(self, state: State) -> np.ndarray:

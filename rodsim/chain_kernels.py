@@ -637,6 +637,8 @@ def bias_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
     column = np.empty(3)
     twist = np.empty(3)
     quad = np.empty(3)
+    rel = np.empty(3)
+    d2 = np.empty(3)
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
@@ -647,7 +649,6 @@ def bias_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
                     value += theta_modes[e, i, k] * rate[k0 + k]
                 joint_rate[i] = value
             djl_apply(rotation[e], coefficient[e], joint_rate, joint_rate, twist)
-            rel = np.empty(3)
             for i in range(3):
                 rel[i] = (joint_map[e, i, 0] * joint_rate[0] + joint_map[e, i, 1] * joint_rate[1]
                           + joint_map[e, i, 2] * joint_rate[2])
@@ -690,7 +691,6 @@ def bias_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
                 wv = _cross3(column[0], column[1], column[2], joint_rate[0], joint_rate[1],
                              joint_rate[2])
                 vwv = _cross3(joint_rate[0], joint_rate[1], joint_rate[2], wv[0], wv[1], wv[2])
-                d2 = np.empty(3)
                 for i in range(3):
                     d2[i] = (joint_base[e, i, 0] * vwv[0] + joint_base[e, i, 1] * vwv[1]
                              + joint_base[e, i, 2] * vwv[2]) / 6.0
@@ -806,17 +806,81 @@ def _newton_matrix(parent, start, end, load_end, length, theta_modes, tree_edges
     _tree_products(rows, right, tree_edges, tree_modes, 15, out, False)
 
 
+# -- the step ---------------------------------------------------------------------------------
+# settings (float64): dt-independent constants of the step, in this order.
+SETTINGS = ("alpha_m", "alpha_f", "beta", "gamma", "mass_damping", "stiffness_damping",
+            "tolerance", "refresh", "max_turn")
+
+
 @_jit
-def _residual(parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-              tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a, a1,
-              dt, alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping, node_force,
-              node_torque, follower, has_follower, with_scale, qb, vb, direction, position,
-              frame, base, joint, rotation, coefficient, node_velocity, frame_velocity,
-              node_acc, frame_acc, node_load, frame_load, force, torque, moment,
-              subtree_force, subtree_moment, residual, part):
-    """The step's residual at the iterate a1 (into ``residual``); returns (its largest
-    entry, the largest of its inertial, load and elastic parts when ``with_scale``, else
-    0). Leaves the alpha point's pose, loads and subtree sums in the work arrays."""
+def work_size(node_count, edge_count, mode_count):
+    """Length of ``chain_step``'s float64 work array (carved by ``_workspace``)."""
+    return 7 * mode_count + 21 * node_count + 68 * edge_count
+
+
+@_jit
+def _take(work, offset, size):
+    return work[offset:offset + size], offset + size
+
+
+@_jit
+def _workspace(work, node_count, edge_count, mode_count):
+    """The work arrays of a step as views of ``work`` (``work_size`` long): (the tuple
+    ``_residual`` fills, update (M,), accepted (M,), frame1 (E, 3, 3))."""
+    n3, e3, e6, e9 = 3 * node_count, 3 * edge_count, 6 * edge_count, 9 * edge_count
+    if work.size < work_size(node_count, edge_count, mode_count):
+        raise ValueError("chain_step: work array too short")
+    o = 0
+    qb, o = _take(work, o, mode_count)
+    vb, o = _take(work, o, mode_count)
+    direction, o = _take(work, o, mode_count)
+    residual, o = _take(work, o, mode_count)
+    part, o = _take(work, o, mode_count)
+    update, o = _take(work, o, mode_count)
+    accepted, o = _take(work, o, mode_count)
+    position, o = _take(work, o, n3)
+    node_velocity, o = _take(work, o, n3)
+    node_acc, o = _take(work, o, n3)
+    node_load, o = _take(work, o, n3)
+    force, o = _take(work, o, n3)
+    torque, o = _take(work, o, n3)
+    moment, o = _take(work, o, n3)
+    frame, o = _take(work, o, e9)
+    base, o = _take(work, o, e9)
+    joint, o = _take(work, o, e9)
+    frame1, o = _take(work, o, e9)
+    rotation, o = _take(work, o, e3)
+    subtree_force, o = _take(work, o, e3)
+    subtree_moment, o = _take(work, o, e3)
+    coefficient, o = _take(work, o, 5 * edge_count)
+    frame_velocity, o = _take(work, o, e6)
+    frame_acc, o = _take(work, o, e6)
+    frame_load, o = _take(work, o, e6)
+    n, e = node_count, edge_count
+    arrays = (qb, vb, direction, position.reshape((n, 3)), frame.reshape((e, 3, 3)),
+              base.reshape((e, 3, 3)), joint.reshape((e, 3, 3)), rotation.reshape((e, 3)),
+              coefficient.reshape((e, 5)), node_velocity.reshape((n, 3)),
+              frame_velocity.reshape((e, 2, 3)), node_acc.reshape((n, 3)),
+              frame_acc.reshape((e, 2, 3)), node_load.reshape((n, 3)),
+              frame_load.reshape((e, 2, 3)), force.reshape((n, 3)), torque.reshape((n, 3)),
+              moment.reshape((n, 3)), subtree_force.reshape((e, 3)),
+              subtree_moment.reshape((e, 3)), residual, part)
+    return arrays, update, accepted, frame1.reshape((e, 3, 3))
+
+
+@_jit
+def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, follower,
+              has_follower, with_scale, arrays):
+    """The step's residual at the iterate a1 (into ``arrays``' residual); returns (its
+    largest entry, the largest of its inertial, load and elastic parts when ``with_scale``,
+    else 0). Leaves the alpha point's pose, loads and subtree sums in ``arrays``."""
+    (parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
+     tree_modes, eigenvalue, edge_mass, section_inertia, rest_position) = structure
+    (qb, vb, direction, position, frame, base, joint, rotation, coefficient, node_velocity,
+     frame_velocity, node_acc, frame_acc, node_load, frame_load, force, torque, moment,
+     subtree_force, subtree_moment, residual, part) = arrays
+    alpha_m, alpha_f, beta, gamma = settings[0], settings[1], settings[2], settings[3]
+    mass_damping, stiffness_damping = settings[4], settings[5]
     mode_count = q.size
     node_count = rest_position.shape[0]
     for k in range(mode_count):
@@ -863,118 +927,132 @@ def _residual(parent, start, end, load_end, length, relative, rest_frame, theta_
 
 
 @_jit
-def chain_step(parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-               tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a, dt,
-               alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping, node_force,
-               node_torque, follower, has_follower, tolerance, iterations, refresh,
-               max_turn, both_predictors, q1, v1, a1, position1, frame1):
+def _renew(structure, dt, settings, arrays, inverse):
+    """inverse (T, m_max, m_max) = each tree's inverse Newton matrix (``_newton_matrix``)
+    at the alpha point ``_residual`` left in ``arrays``; zero outside the tree's m_t."""
+    tree_edges, tree_modes = structure[8], structure[9]
+    alpha_m, alpha_f, beta, gamma = settings[0], settings[1], settings[2], settings[3]
+    matrix = np.zeros(inverse.shape)
+    _newton_matrix(*structure[:5], structure[7], tree_edges, tree_modes, *structure[10:13],
+                   *arrays[4:9], arrays[1], arrays[2], arrays[13], arrays[14], arrays[18],
+                   arrays[19], 1.0 - alpha_m, (1.0 - alpha_f) * gamma * dt,
+                   (1.0 - alpha_f) * beta * dt * dt, settings[4], settings[5], matrix)
+    inverse[:] = 0.0
+    for tree in range(tree_edges.size - 1):
+        m = tree_modes[tree + 1] - tree_modes[tree]
+        inverse[tree, :m, :m] = np.linalg.inv(matrix[tree, :m, :m])
+
+
+@_jit
+def _broyden(tree_modes, inverse, change, residual_change):
+    """Broyden's (good) rank-one update of each tree's inverse matrix for the secant pair
+    (change of a1, change of the residual)."""
+    for tree in range(tree_modes.size - 1):
+        k0 = tree_modes[tree]
+        m = tree_modes[tree + 1] - k0
+        h = inverse[tree]
+        hy = np.zeros(m)
+        sh = np.zeros(m)
+        for k in range(m):
+            for l2 in range(m):
+                hy[k] += h[k, l2] * residual_change[k0 + l2]
+                sh[k] += change[k0 + l2] * h[l2, k]
+        denominator = 0.0
+        for k in range(m):
+            denominator += change[k0 + k] * hy[k]
+        if not abs(denominator) > 0.0:
+            continue
+        for k in range(m):
+            factor = (change[k0 + k] - hy[k]) / denominator
+            for l2 in range(m):
+                h[k, l2] += factor * sh[l2]
+
+
+@_jit
+def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
+               has_follower, turning_loads, both_predictors, inverse_in, have_inverse,
+               position0, have_position0, work, out, inverse, position1):
     """One generalized-alpha step (see ``rodsim.chain``) from (q, v, a) (M,) each to
-    (q1, v1, a1), the loads held at the step's alpha_f point: world node forces
+    out (3, M) = (q1, v1, a1), the loads held at the step's alpha_f point: world node forces
     ``node_force`` (N, 3) N, moments ``node_torque`` (N, 3) N m, follower loads
-    ``follower`` (N, 6) in the node frames.
+    ``follower`` (N, 6) in the node frames (``turning_loads``: any follower load or
+    moment, whose work is taken at the alpha point). ``structure``: the chain and basis
+    arrays (``ChainStepper``); ``settings``: the constants named by ``SETTINGS``.
 
     Newton iterations on a1 from a1 = a or, when ``both_predictors`` (the caller asks for
     it where the loads jump), from the better of that and q1 = q + dt v: after a sudden
-    load on a stiff, light mode, a1 = a throws the first iterate far off. The matrix
-    (``_newton_matrix``) is renewed when an iteration shrinks the residual by less than
-    the factor ``refresh``; an update that would turn
-    a joint by more than ``max_turn`` rad is shortened to that, and one that does not
-    lower the residual is halved (up to 4 times). Converged when the largest residual is
-    at most ``tolerance`` times the largest of its inertial, load and elastic parts at
-    the first iterate; at most ``iterations`` updates.
+    load on a stiff, light mode, a1 = a throws the first iterate far off. The iterations
+    use each tree's inverse Newton matrix ``inverse_in`` (T, m_max, m_max) of the step
+    before when ``have_inverse`` and no predictor jump, and renew it (``_newton_matrix``)
+    at the first update otherwise and whenever an update shrank the residual by less than
+    the factor ``refresh``; each accepted update corrects it by Broyden's rank-one secant
+    update (measured on the paper rod at dt = 1/30: 3.6 residual evaluations and 0.1
+    matrices per step over the first 10 s, against 3.05 and 1.02 renewing it every step);
+    ``inverse`` receives the one last used (the next step's ``inverse_in``). An update
+    that would turn a joint by more than ``max_turn`` rad is shortened to that, and one
+    that does not lower the residual is halved (up to 4 times; the matrix is renewed
+    after). Converged when the largest residual is at most
+    ``tolerance`` times the largest of its inertial, load and elastic parts at the first
+    iterate; at most ``iterations`` updates.
 
-    Writes position1 (N, 3) and frame1 (E, 3, 3) at q1. Returns (residual evaluations,
-    converged, work of the loads over the step, J)."""
+    ``position0`` (N, 3): the positions at q when ``have_position0`` (else computed);
+    writes position1 (N, 3) at q1; ``work``: float64 scratch of ``work_size``. Returns
+    (residual evaluations, converged, work of the loads over the step J, matrices built).
+    """
+    (parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
+     tree_modes, eigenvalue, edge_mass, section_inertia, rest_position) = structure
     node_count = rest_position.shape[0]
     edge_count = parent.size
     tree_count = tree_edges.size - 1
-    m_max = theta_modes.shape[2]
     mode_count = q.size
-    position = np.empty((node_count, 3))
-    frame = np.empty((edge_count, 3, 3))
-    base = np.empty((edge_count, 3, 3))
-    joint = np.empty((edge_count, 3, 3))
-    rotation = np.empty((edge_count, 3))
-    coefficient = np.empty((edge_count, 5))
-    node_velocity = np.empty((node_count, 3))
-    frame_velocity = np.empty((edge_count, 2, 3))
-    node_acc = np.empty((node_count, 3))
-    frame_acc = np.empty((edge_count, 2, 3))
-    node_load = np.empty((node_count, 3))
-    frame_load = np.empty((edge_count, 2, 3))
-    force = np.empty((node_count, 3))
-    torque = np.empty((node_count, 3))
-    moment = np.empty((node_count, 3))
-    subtree_force = np.empty((edge_count, 3))
-    subtree_moment = np.empty((edge_count, 3))
-    residual = np.empty(mode_count)
-    part = np.empty(mode_count)
-    qb = np.empty(mode_count)
-    vb = np.empty(mode_count)
-    direction = np.empty(mode_count)
-    update = np.empty(mode_count)
-    accepted = np.empty(mode_count)
-    matrix = np.zeros((tree_count, m_max, m_max))
-    c_mass = 1.0 - alpha_m
-    c_rate = (1.0 - alpha_f) * gamma * dt
-    c_stiff = (1.0 - alpha_f) * beta * dt * dt
+    arrays, update, accepted, frame1 = _workspace(work, node_count, edge_count, mode_count)
+    qb, position, frame, base, joint = arrays[0], arrays[3], arrays[4], arrays[5], arrays[6]
+    rotation, coefficient, force, torque = arrays[7], arrays[8], arrays[15], arrays[16]
+    subtree_force, subtree_moment, residual, part = arrays[18], arrays[19], arrays[20], arrays[21]
+    beta, refresh, max_turn, tolerance = settings[2], settings[7], settings[8], settings[6]
+    q1, v1, a1 = out[0], out[1], out[2]
     # The predictor q1 = q + dt v (only when asked for), then a1 = a, kept when no worse.
     neutral, scale = np.inf, 0.0
     used = 0
     if both_predictors:
         for k in range(mode_count):
             a1[k] = -(0.5 - beta) / beta * a[k]
-        neutral, scale = _residual(
-            parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-            tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a, a1,
-            dt, alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping, node_force,
-            node_torque, follower, has_follower, True, qb, vb, direction, position, frame,
-            base, joint, rotation, coefficient, node_velocity, frame_velocity, node_acc,
-            frame_acc, node_load, frame_load, force, torque, moment, subtree_force,
-            subtree_moment, residual, part)
+        neutral, scale = _residual(structure, q, v, a, a1, dt, settings, node_force,
+                                   node_torque, follower, has_follower, True, arrays)
         accepted[:] = a1
         used += 1
     a1[:] = a
-    size, scale_a = _residual(
-        parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-        tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a, a1, dt,
-        alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping, node_force,
-        node_torque, follower, has_follower, True, qb, vb, direction, position, frame, base,
-        joint, rotation, coefficient, node_velocity, frame_velocity, node_acc, frame_acc,
-        node_load, frame_load, force, torque, moment, subtree_force, subtree_moment,
-        residual, part)
+    size, scale_a = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
+                              follower, has_follower, True, arrays)
     used += 1
     if not size <= neutral:  # also on NaN
         a1[:] = accepted
-        size, _ = _residual(
-            parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-            tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a, a1,
-            dt, alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping, node_force,
-            node_torque, follower, has_follower, False, qb, vb, direction, position, frame,
-            base, joint, rotation, coefficient, node_velocity, frame_velocity, node_acc,
-            frame_acc, node_load, frame_load, force, torque, moment, subtree_force,
-            subtree_moment, residual, part)
+        size, _ = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
+                            follower, has_follower, False, arrays)
         used += 1
     else:
         scale = scale_a
     converged = not size > tolerance * scale
-    previous = 0.0
-    fresh = True
+    inverse[:] = inverse_in
+    fresh = both_predictors or not have_inverse
+    renewed = 0
+    previous = np.inf
     updates = 0
     while not converged and updates < iterations:
         updates += 1
         if fresh or size > refresh * previous:
-            _newton_matrix(parent, start, end, load_end, length, theta_modes, tree_edges,
-                           tree_modes, eigenvalue, edge_mass, section_inertia, frame, base, joint,
-                           rotation, coefficient, vb, direction, node_load, frame_load,
-                           subtree_force, subtree_moment, c_mass, c_rate, c_stiff, mass_damping,
-                           stiffness_damping, matrix)
+            _renew(structure, dt, settings, arrays, inverse)
+            renewed += 1
         fresh = False
         previous = size
         for tree in range(tree_count):
             k0 = tree_modes[tree]
             m = tree_modes[tree + 1] - k0
-            update[k0:k0 + m] = np.linalg.solve(matrix[tree, :m, :m], residual[k0:k0 + m])
+            for k in range(m):
+                value = 0.0
+                for l2 in range(m):
+                    value += inverse[tree, k, l2] * residual[k0 + l2]
+                update[k0 + k] = value
         # The largest joint turn of the update (through q1 = ... + beta dt^2 a1).
         turn = 0.0
         for tree in range(tree_count):
@@ -991,29 +1069,27 @@ def chain_step(parent, start, end, load_end, length, relative, rest_frame, theta
         turn = math.sqrt(turn) * beta * dt * dt
         step = max_turn / turn if turn > max_turn else 1.0
         accepted[:] = a1
+        last = residual.copy()
         for _halving in range(5):
             for k in range(mode_count):
                 a1[k] = accepted[k] - step * update[k]
-            size, _ = _residual(
-                parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
-                tree_modes, eigenvalue, edge_mass, section_inertia, rest_position, q, v, a,
-                a1, dt, alpha_m, alpha_f, beta, gamma, mass_damping, stiffness_damping,
-                node_force, node_torque, follower, has_follower, False, qb, vb, direction,
-                position, frame, base, joint, rotation, coefficient, node_velocity,
-                frame_velocity, node_acc, frame_acc, node_load, frame_load, force, torque,
-                moment, subtree_force, subtree_moment, residual, part)
+            size, _ = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
+                                follower, has_follower, False, arrays)
             used += 1
             if size < previous:
                 break
             step *= 0.5
             fresh = True  # a failed step: the matrix is off, renew it at the next iterate
+        if not fresh:  # the secant of the accepted update corrects the matrix
+            _broyden(tree_modes, inverse, a1 - accepted, residual - last)
         converged = not size > tolerance * scale
+    alpha_f, gamma = settings[1], settings[3]
     for k in range(mode_count):
         q1[k] = q[k] + dt * v[k] + dt * dt * ((0.5 - beta) * a[k] + beta * a1[k])
         v1[k] = v[k] + dt * ((1.0 - gamma) * a[k] + gamma * a1[k])
     # Work of the loads: exact for world node forces (F . dx), the rest at the alpha point.
-    work = 0.0
-    if has_follower or np.any(node_torque != 0.0):
+    work_done = 0.0
+    if turning_loads:
         for k in range(mode_count):
             qb[k] = (1.0 - alpha_f) * q1[k] + alpha_f * q[k]
         pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
@@ -1027,12 +1103,15 @@ def chain_step(parent, start, end, load_end, length, relative, rest_frame, theta
                     frame, joint, force, np.zeros((edge_count, 2, 3)), torque, part, subtree_force,
                     subtree_moment)
         for k in range(mode_count):
-            work += part[k] * (q1[k] - q[k])
-    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
-         rest_position, position, frame, base, joint, rotation, coefficient)
+            work_done += part[k] * (q1[k] - q[k])
+    if have_position0:
+        position[:] = position0
+    else:
+        pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
+             rest_position, position, frame, base, joint, rotation, coefficient)
     pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q1,
          rest_position, position1, frame1, base, joint, rotation, coefficient)
     for n in range(node_count):
         for i in range(3):
-            work += node_force[n, i] * (position1[n, i] - position[n, i])
-    return used, converged, work
+            work_done += node_force[n, i] * (position1[n, i] - position[n, i])
+    return used, converged, work_done, renewed
