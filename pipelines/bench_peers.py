@@ -11,10 +11,18 @@ along -y, and a tip force P L^2 / (E I) = 1 along -y without gravity. Rows:
   an even mass spread, to show what the fixes buy.
 - ``pyelastica``: PyElastica's Cosserat rod, 31 elements, at 0.8 times its largest
   stable dt (``rodsim.peers.elastica_rod``).
-- ``paper rod (rodsim)``: ``rodsim build/modes/run`` (modal_warping, 8 modes,
-  dt = 1/30 s, positions every step) through the command line, timed by the
-  trajectory's ``wall_time_s`` (the stepping loop alone); skipped with the reason
-  when ``rodsim run`` fails.
+- ``paper rod (rodsim)`` and ``paper rod (rodsim modal_chain)``: ``rodsim
+  build/modes/run`` (modal_warping or modal_chain, 8 modes, dt = 1/30 s, positions
+  every step, no rotations or energies stored) through the command line, timed by the
+  trajectory's ``wall_time_s`` (the stepping loop and the positions handed over each
+  step; the time spent storing them is excluded, as is MuJoCo's); skipped with the
+  reason when ``rodsim run`` fails.
+
+The closing lines hold the must-show of issue 8: modal_chain against MuJoCo's flexcomp
+rod, wall and CPU ratios per simulated s and both errors, PASS when it is at least 3
+times faster (wall and CPU) at equal or better error in both scenes; and modal_chain's
+stepping loop timed in this process without the command line (``pipelines/bench_chain``'s
+runner, positions every step, nothing stored).
 
 Columns: wall and CPU seconds per simulated second (stepping loop and copying of
 positions; MuJoCo's the median of ``--repeats`` runs), the largest stable dt by
@@ -125,7 +133,8 @@ def _rodsim(*arguments: str) -> None:
         raise RuntimeError(f"rodsim {arguments[0]} exited {done.returncode}: {lines[-1]}")
 
 
-def _scenario_yaml(scene: RodScene, *, dt: float, record_every: int) -> str:
+def _scenario_yaml(scene: RodScene, *, dt: float, record_every: int,
+                   method: str = "modal_warping") -> str:
     point = ""
     if np.any(scene.tip_force):
         force = ", ".join(f"{value:.17g}" for value in scene.tip_force)
@@ -134,26 +143,32 @@ def _scenario_yaml(scene: RodScene, *, dt: float, record_every: int) -> str:
     return (f"loads:\n  gravity: [{gravity}]{point}\n"
             f"damping: {{mass: {scene.mass_damping:.17g}, stiffness: 0.0}}\n"
             f"time: {{dt: {dt:.17g}, duration: {scene.duration:.17g}}}\n"
-            f"method: modal_warping\noutput: {{every: {record_every}}}\n")
+            f"method: {method}\n"
+            f"output: {{every: {record_every}, fields: [position], energy: false}}\n")
 
 
 class PaperRod:
-    """``simulate``-like access to ``rodsim run`` on the paper rod (graph and modes built once)."""
+    """``simulate``-like access to ``rodsim run`` on the paper rod (graph and modes built once)
+    with ``method``; ``peer`` names its row."""
 
-    def __init__(self, folder: Path):
-        self.folder = folder
+    def __init__(self, folder: Path, *, method: str = "modal_warping",
+                 peer: str = "paper rod (rodsim)"):
+        self.folder, self.method, self.peer = folder, method, peer
         self.graph, self.modes = folder / "paper_rod.graph.h5", folder / "paper_rod.modes.h5"
-        _rodsim("build", "--config", str(PAPER_STRUCTURE), "-o", str(self.graph))
-        _rodsim("modes", str(self.graph), "--config", str(PAPER_STRUCTURE), "-o", str(self.modes))
+        if not (self.graph.exists() and self.modes.exists()):  # shared by the methods' rows
+            _rodsim("build", "--config", str(PAPER_STRUCTURE), "-o", str(self.graph))
+            _rodsim("modes", str(self.graph), "--config", str(PAPER_STRUCTURE), "-o",
+                    str(self.modes))
         self.count = 0
 
     def __call__(self, scene: RodScene, *, dt: float, record_every: int = 1) -> PeerResult:
         import h5py
 
         self.count += 1
-        scenario = self.folder / f"scenario_{self.count}.yaml"
-        trajectory = self.folder / f"trajectory_{self.count}.h5"
-        scenario.write_text(_scenario_yaml(scene, dt=dt, record_every=record_every))
+        scenario = self.folder / f"scenario_{self.method}_{self.count}.yaml"
+        trajectory = self.folder / f"trajectory_{self.method}_{self.count}.h5"
+        scenario.write_text(_scenario_yaml(scene, dt=dt, record_every=record_every,
+                                           method=self.method))
         _rodsim("run", str(scenario), "--graph", str(self.graph), "--modes", str(self.modes),
                 "-o", str(trajectory))
         with h5py.File(trajectory, "r") as h5file:
@@ -165,9 +180,56 @@ class PaperRod:
             with h5py.File(self.graph, "r") as h5file:
                 rest = h5file["node/position"][...]
             positions, times = np.concatenate([rest[None], positions]), np.append(0.0, times)
-        return PeerResult(peer="paper rod (rodsim)", positions=positions, time=times,
+        return PeerResult(peer=self.peer, positions=positions, time=times,
                           wall_s=wall, cpu_s=cpu, dt=dt,
                           stable=judge_stable(positions, scene=scene))
+
+
+# (method, row) of the paper rod through the command line
+PAPER_ROWS = (("modal_warping", "paper rod (rodsim)"),
+              ("modal_chain", "paper rod (rodsim modal_chain)"))
+MUST_SHOW_FACTOR = 3.0  # issue 8: at least 3 times faster than MuJoCo's flexcomp rod
+
+
+def versus(paper: Row, mujoco: Row) -> str:
+    """One line: ``paper`` against MuJoCo's row, per simulated s and in error."""
+    cpu = (f", CPU {mujoco.cpu / paper.cpu:.2f}x" if not math.isnan(paper.cpu) else
+           " (CPU: the trajectory has no cpu_time_s)")
+    return (f"{paper.peer} vs MuJoCo flexcomp (31 edges, dt 1/30): wall "
+            f"{mujoco.wall / paper.wall:.2f}x faster per simulated s{cpu}; tip error / L "
+            f"{paper.error_gravity:.3g} vs {mujoco.error_gravity:.3g} (g 9.8), "
+            f"{paper.error_tip:.3g} vs {mujoco.error_tip:.3g} (P L^2/EI = 1)")
+
+
+def must_show(chain: Row, mujoco: Row) -> str:
+    """PASS or FAIL of issue 8's first must-show, with its numbers."""
+    wall, cpu = mujoco.wall / chain.wall, mujoco.cpu / chain.cpu
+    errors = (chain.error_gravity <= mujoco.error_gravity
+              and chain.error_tip <= mujoco.error_tip)
+    fast = wall >= MUST_SHOW_FACTOR and not cpu < MUST_SHOW_FACTOR  # NaN CPU: wall decides
+    verdict = "PASS" if fast and errors else "FAIL"
+    return (f"must-show (paper rod, modal_chain, >= {MUST_SHOW_FACTOR:g}x MuJoCo flexcomp per "
+            f"simulated s at equal or better error): {verdict}: wall {wall:.2f}x, CPU "
+            f"{cpu:.2f}x; error / L {chain.error_gravity:.3g} vs {mujoco.error_gravity:.3g} "
+            f"(g 9.8), {chain.error_tip:.3g} vs {mujoco.error_tip:.3g} (P L^2/EI = 1)")
+
+
+def in_process(scene: RodScene, *, repeats: int) -> float:
+    """modal_chain's wall s per simulated s on ``scene``'s gravity (median of ``repeats``),
+    stepped by ``pipelines/bench_chain``'s runner in this process."""
+    import bench_chain
+
+    graph, basis = bench_chain._paper_rod()
+    with tempfile.TemporaryDirectory(prefix="bench_peers_chain_") as folder:
+        gravity = ", ".join(f"{value:.17g}" for value in scene.gravity)
+        scenario = bench_chain._scenario(Path(folder), f"{{gravity: [{gravity}]}}",
+                                         duration=scene.duration)
+    walls = []
+    for _ in range(repeats):
+        result, _, _ = bench_chain._run("modal_chain", scenario, graph, basis,
+                                        keep=lambda index: False)
+        walls.append(result.wall_time_s / scene.duration)
+    return statistics.median(walls)
 
 
 # -- main -------------------------------------------------------------------------------------
@@ -236,26 +298,31 @@ def main(argv: list[str] | None = None) -> int:
         print("pyelastica not installed: skipping the PyElastica row")
 
     with tempfile.TemporaryDirectory(prefix="bench_peers_") as folder:
-        try:
-            paper = PaperRod(Path(folder))
-            stable = largest_stable_dt(paper, scenes["gravity"], **search)
-            rows.append(measure("paper rod (rodsim)", paper, scenes, references, dt=PAPER_DT,
-                                repeats=args.repeats, stable=stable,
-                                note="wall from the trajectory's wall_time_s"))
-        except (RuntimeError, KeyError, OSError) as error:
-            rows.append(Row(peer="paper rod (rodsim)", nodes=32, dt=PAPER_DT,
-                            note=f"not measured: {error}"))
+        for method, peer in PAPER_ROWS:
+            try:
+                paper = PaperRod(Path(folder), method=method, peer=peer)
+                stable = largest_stable_dt(paper, scenes["gravity"], **search)
+                rows.append(measure(peer, paper, scenes, references, dt=PAPER_DT,
+                                    repeats=args.repeats, stable=stable,
+                                    note="wall from the trajectory's wall_time_s"))
+            except (RuntimeError, KeyError, OSError) as error:
+                rows.append(Row(peer=peer, nodes=32, dt=PAPER_DT,
+                                note=f"not measured: {error}"))
 
     print_table(rows)
     by_peer = {row.peer: row for row in rows}
-    paper, mujoco = by_peer.get("paper rod (rodsim)"), by_peer.get("mujoco flexcomp")
-    if paper and mujoco and not math.isnan(paper.wall) and not math.isnan(mujoco.wall):
-        cpu = (f", CPU {mujoco.cpu / paper.cpu:.2f}x" if not math.isnan(paper.cpu) else
-               " (CPU: the trajectory has no cpu_time_s)")
-        print(f"paper rod vs MuJoCo flexcomp (31 edges, dt 1/30): wall "
-              f"{mujoco.wall / paper.wall:.2f}x faster per simulated s{cpu}; tip error / L "
-              f"{paper.error_gravity:.3g} vs {mujoco.error_gravity:.3g} (g 9.8), "
-              f"{paper.error_tip:.3g} vs {mujoco.error_tip:.3g} (P L^2/EI = 1)")
+    mujoco = by_peer.get("mujoco flexcomp")
+    for _, peer in PAPER_ROWS:
+        paper = by_peer.get(peer)
+        if paper and mujoco and not math.isnan(paper.wall) and not math.isnan(mujoco.wall):
+            print(versus(paper, mujoco))
+    chain = by_peer.get(PAPER_ROWS[1][1])
+    if chain and mujoco and not math.isnan(chain.wall):
+        print(must_show(chain, mujoco))
+        wall = in_process(scenes["gravity"], repeats=args.repeats)
+        print(f"  modal_chain in this process (no command line, positions every step, "
+              f"nothing stored): {wall:.3g} wall s per simulated s, "
+              f"{mujoco.wall / wall:.2f}x MuJoCo's")
 
     args.output.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output(args.output) as temporary, open(temporary, "w", newline="") as handle:

@@ -534,7 +534,9 @@ class ChainStepper:
         self._work = np.empty(kernels.work_size(chain.node_count, chain.edge_count,
                                                 self.mode_count))
         width = basis.theta.shape[2]
+        # Stand-ins of the same types for an absent matrix and positions (one compiled step).
         self._no_matrix = np.zeros((chain.tree_count, width, width))
+        self._no_position = np.zeros((chain.node_count, 3))
         self.matrix_count = 0
         values = {"alpha_m": self.alpha_m, "alpha_f": self.alpha_f, "beta": self.beta,
                   "gamma": self.gamma, "mass_damping": self.damping.mass,
@@ -715,7 +717,7 @@ class ChainStepper:
             self._structure, q, v, a, dt, self.settings, self.solver.iterations, force,
             moment, follower, self._has_follower, self._turning_loads, jump,
             self._no_matrix if inverse is None else inverse, inverse is not None,
-            self._no_matrix if position0 is None else position0, position0 is not None,
+            self._no_position if position0 is None else position0, position0 is not None,
             self._work, out, inverse_out, position)
         self.iteration_count += used
         self.matrix_count += renewed

@@ -901,27 +901,21 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
     for n in range(node_count):
         for i in range(3):
             moment[n, i] = -torque[n, i]
-    scale = 0.0
-    if with_scale:
+    if with_scale:  # the inertial part; the load part is the rest of the pass below
         generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_modes, position,
                     frame, joint, node_load, frame_load, np.zeros((node_count, 3)), part,
                     subtree_force, subtree_moment)
-        for k in range(mode_count):
-            scale = max(scale, abs(part[k]),
-                        abs(eigenvalue[k] * (qb[k] + stiffness_damping * vb[k])))
-        generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_modes, position,
-                    frame, joint, -force, np.zeros_like(frame_load), moment, part, subtree_force,
-                    subtree_moment)
-        for k in range(mode_count):
-            scale = max(scale, abs(part[k]))
     for n in range(node_count):
         for i in range(3):
             node_load[n, i] -= force[n, i]
     generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_modes, position, frame,
                 joint, node_load, frame_load, moment, residual, subtree_force, subtree_moment)
-    size = 0.0
+    size = scale = 0.0
     for k in range(mode_count):
-        residual[k] += eigenvalue[k] * (qb[k] + stiffness_damping * vb[k])
+        elastic = eigenvalue[k] * (qb[k] + stiffness_damping * vb[k])
+        if with_scale:
+            scale = max(scale, abs(part[k]), abs(residual[k] - part[k]), abs(elastic))
+        residual[k] += elastic
         size = max(size, abs(residual[k]))
     return size, scale
 
