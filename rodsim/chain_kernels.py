@@ -99,19 +99,36 @@ def _cross(u, v, out):
 
 
 @_jit
-def _quadratic(theta, first, second, out):
-    """out = I + first [theta]x + second [theta]x^2 (3, 3)."""
-    t2 = theta[0] * theta[0] + theta[1] * theta[1] + theta[2] * theta[2]
+def _quadratic(tx, ty, tz, first, second):
+    """I + first [theta]x + second [theta]x^2, row-major 9-tuple."""
+    d = 1.0 - second * (tx * tx + ty * ty + tz * tz)
+    return (second * tx * tx + d, second * tx * ty - first * tz, second * tx * tz + first * ty,
+            second * ty * tx + first * tz, second * ty * ty + d, second * ty * tz - first * tx,
+            second * tz * tx - first * ty, second * tz * ty + first * tx, second * tz * tz + d)
+
+
+@_jit
+def _load(matrix, e):
+    """matrix[e] (3, 3) as a row-major 9-tuple (in registers, no view)."""
+    return (matrix[e, 0, 0], matrix[e, 0, 1], matrix[e, 0, 2], matrix[e, 1, 0], matrix[e, 1, 1],
+            matrix[e, 1, 2], matrix[e, 2, 0], matrix[e, 2, 1], matrix[e, 2, 2])
+
+
+@_jit
+def _store(matrix, e, value):
     for i in range(3):
         for j in range(3):
-            out[i, j] = second * theta[i] * theta[j]
-        out[i, i] += 1.0 - second * t2
-    out[0, 1] -= first * theta[2]
-    out[0, 2] += first * theta[1]
-    out[1, 0] += first * theta[2]
-    out[1, 2] -= first * theta[0]
-    out[2, 0] -= first * theta[1]
-    out[2, 1] += first * theta[0]
+            matrix[e, i, j] = value[3 * i + j]
+
+
+@_jit
+def _product(a, b):
+    """a b of row-major 9-tuples."""
+    return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+            a[0] * b[2] + a[1] * b[5] + a[2] * b[8], a[3] * b[0] + a[4] * b[3] + a[5] * b[6],
+            a[3] * b[1] + a[4] * b[4] + a[5] * b[7], a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+            a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+            a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
 
 
 @_jit
@@ -120,19 +137,25 @@ def _cross3(ux, uy, uz, vx, vy, vz):
 
 
 @_jit
+def _djl(tx, ty, tz, b, c, beta, gamma, vx, vy, vz, ux, uy, uz):
+    """D J_l(theta)[v] u as a 3-tuple (``djl_apply``)."""
+    tv = tx * vx + ty * vy + tz * vz
+    tux, tuy, tuz = _cross3(tx, ty, tz, ux, uy, uz)
+    ttux, ttuy, ttuz = _cross3(tx, ty, tz, tux, tuy, tuz)
+    vux, vuy, vuz = _cross3(vx, vy, vz, ux, uy, uz)
+    vtux, vtuy, vtuz = _cross3(vx, vy, vz, tux, tuy, tuz)
+    tvux, tvuy, tvuz = _cross3(tx, ty, tz, vux, vuy, vuz)
+    return (beta * tv * tux + b * vux + gamma * tv * ttux + c * (vtux + tvux),
+            beta * tv * tuy + b * vuy + gamma * tv * ttuy + c * (vtuy + tvuy),
+            beta * tv * tuz + b * vuz + gamma * tv * ttuz + c * (vtuz + tvuz))
+
+
+@_jit
 def djl_apply(theta, coefficient, v, u, out):
     """out = D J_l(theta)[v] u (3,) with ``coefficient`` = (a, b, c, beta, gamma)."""
-    b, c, beta, gamma = coefficient[1], coefficient[2], coefficient[3], coefficient[4]
-    tx, ty, tz = theta[0], theta[1], theta[2]
-    tv = tx * v[0] + ty * v[1] + tz * v[2]
-    tux, tuy, tuz = _cross3(tx, ty, tz, u[0], u[1], u[2])
-    ttux, ttuy, ttuz = _cross3(tx, ty, tz, tux, tuy, tuz)
-    vux, vuy, vuz = _cross3(v[0], v[1], v[2], u[0], u[1], u[2])
-    vtux, vtuy, vtuz = _cross3(v[0], v[1], v[2], tux, tuy, tuz)
-    tvux, tvuy, tvuz = _cross3(tx, ty, tz, vux, vuy, vuz)
-    out[0] = beta * tv * tux + b * vux + gamma * tv * ttux + c * (vtux + tvux)
-    out[1] = beta * tv * tuy + b * vuy + gamma * tv * ttuy + c * (vtuy + tvuy)
-    out[2] = beta * tv * tuz + b * vuz + gamma * tv * ttuz + c * (vtuz + tvuz)
+    out[0], out[1], out[2] = _djl(theta[0], theta[1], theta[2], coefficient[1], coefficient[2],
+                                  coefficient[3], coefficient[4], v[0], v[1], v[2], u[0], u[1],
+                                  u[2])
 
 
 @_jit
@@ -171,40 +194,31 @@ def pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_mod
     theta_e and coefficient (E, 5) the (a, b, c, beta, gamma) of theta_e.
     """
     position[:] = rest_position
-    rot = np.empty((3, 3))
-    jl = np.empty((3, 3))
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            th = rotation[e]
-            for i in range(3):
-                value = 0.0
-                for k in range(m):
-                    value += theta_modes[e, i, k] * q[k0 + k]
-                th[i] = value
-            coefficients(th[0] * th[0] + th[1] * th[1] + th[2] * th[2], coefficient[e])
-            _quadratic(th, coefficient[e, 0], coefficient[e, 1], rot)
-            _quadratic(th, coefficient[e, 1], coefficient[e, 2], jl)
+            tx = ty = tz = 0.0
+            for k in range(m):
+                qk = q[k0 + k]
+                tx += theta_modes[e, 0, k] * qk
+                ty += theta_modes[e, 1, k] * qk
+                tz += theta_modes[e, 2, k] * qk
+            rotation[e, 0], rotation[e, 1], rotation[e, 2] = tx, ty, tz
+            co = coefficient[e]
+            coefficients(tx * tx + ty * ty + tz * tz, co)
             p = parent[e]
-            base = joint_base[e]
-            if p < 0:
-                base[:] = relative[e]
-            else:
-                for i in range(3):
-                    for j in range(3):
-                        base[i, j] = (frame[p, i, 0] * relative[e, 0, j]
-                                      + frame[p, i, 1] * relative[e, 1, j]
-                                      + frame[p, i, 2] * relative[e, 2, j])
-            for i in range(3):
-                for j in range(3):
-                    frame[e, i, j] = (base[i, 0] * rot[0, j] + base[i, 1] * rot[1, j]
-                                      + base[i, 2] * rot[2, j])
-                    joint_map[e, i, j] = (base[i, 0] * jl[0, j] + base[i, 1] * jl[1, j]
-                                          + base[i, 2] * jl[2, j])
+            base = _load(relative, e)
+            if p >= 0:
+                base = _product(_load(frame, p), base)
+            _store(joint_base, e, base)
+            turn = _product(base, _quadratic(tx, ty, tz, co[0], co[1]))
+            _store(frame, e, turn)
+            _store(joint_map, e, _product(base, _quadratic(tx, ty, tz, co[1], co[2])))
             s, t = start[e], end[e]
-            for i in range(3):
-                position[t, i] = position[s, i] + length[e] * frame[e, i, 0]
+            position[t, 0] = position[s, 0] + length[e] * turn[0]
+            position[t, 1] = position[s, 1] + length[e] * turn[3]
+            position[t, 2] = position[s, 2] + length[e] * turn[6]
 
 
 @_jit
@@ -219,65 +233,62 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
     node_velocity[:] = 0.0
     node_acceleration[:] = 0.0
     edge_count = parent.size
-    omega = np.zeros((edge_count, 3))
-    alpha = np.zeros((edge_count, 3))
-    joint_rate = np.empty(3)
-    joint_acc = np.empty(3)
-    relative = np.empty(3)
-    bias = np.empty(3)
-    tmp = np.empty(3)
-    tmp2 = np.empty(3)
-    arm = np.empty(3)
+    omega = np.empty((edge_count, 3))  # written before read: parents come first
+    alpha = np.empty((edge_count, 3))
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            for i in range(3):
-                v1 = 0.0
-                v2 = 0.0
-                for k in range(m):
-                    v1 += theta_modes[e, i, k] * rate[k0 + k]
-                    v2 += theta_modes[e, i, k] * direction[k0 + k]
-                joint_rate[i] = v1
-                joint_acc[i] = v2
-            djl_apply(rotation[e], coefficient[e], joint_rate, joint_rate, tmp)
+            rx = ry = rz = ax = ay = az = 0.0
+            for k in range(m):
+                vk, dk = rate[k0 + k], direction[k0 + k]
+                rx += theta_modes[e, 0, k] * vk
+                ry += theta_modes[e, 1, k] * vk
+                rz += theta_modes[e, 2, k] * vk
+                ax += theta_modes[e, 0, k] * dk
+                ay += theta_modes[e, 1, k] * dk
+                az += theta_modes[e, 2, k] * dk
+            co = coefficient[e]
+            tx, ty, tz = _djl(rotation[e, 0], rotation[e, 1], rotation[e, 2], co[1], co[2],
+                              co[3], co[4], rx, ry, rz, rx, ry, rz)
+            a_, b_ = _load(joint_map, e), _load(joint_base, e)
+            wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
+            wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
+            wz = a_[6] * rx + a_[7] * ry + a_[8] * rz
+            bx = b_[0] * tx + b_[1] * ty + b_[2] * tz + a_[0] * ax + a_[1] * ay + a_[2] * az
+            by = b_[3] * tx + b_[4] * ty + b_[5] * tz + a_[3] * ax + a_[4] * ay + a_[5] * az
+            bz = b_[6] * tx + b_[7] * ty + b_[8] * tz + a_[6] * ax + a_[7] * ay + a_[8] * az
             p = parent[e]
-            for i in range(3):
-                relative[i] = (joint_map[e, i, 0] * joint_rate[0]
-                               + joint_map[e, i, 1] * joint_rate[1]
-                               + joint_map[e, i, 2] * joint_rate[2])
-                bias[i] = (joint_base[e, i, 0] * tmp[0] + joint_base[e, i, 1] * tmp[1]
-                           + joint_base[e, i, 2] * tmp[2]
-                           + joint_map[e, i, 0] * joint_acc[0]
-                           + joint_map[e, i, 1] * joint_acc[1]
-                           + joint_map[e, i, 2] * joint_acc[2])
             if p >= 0:
-                _cross(omega[p], relative, tmp)
-                for i in range(3):
-                    omega[e, i] = omega[p, i] + relative[i]
-                    alpha[e, i] = alpha[p, i] + tmp[i] + bias[i]
+                cx, cy, cz = _cross3(omega[p, 0], omega[p, 1], omega[p, 2], wx, wy, wz)
+                ox, oy, oz = omega[p, 0] + wx, omega[p, 1] + wy, omega[p, 2] + wz
+                lx, ly, lz = alpha[p, 0] + cx + bx, alpha[p, 1] + cy + by, alpha[p, 2] + cz + bz
             else:
-                for i in range(3):
-                    omega[e, i] = relative[i]
-                    alpha[e, i] = bias[i]
+                ox, oy, oz, lx, ly, lz = wx, wy, wz, bx, by, bz
+            omega[e, 0], omega[e, 1], omega[e, 2] = ox, oy, oz
+            alpha[e, 0], alpha[e, 1], alpha[e, 2] = lx, ly, lz
             s, t = start[e], end[e]
-            for i in range(3):
-                arm[i] = length[e] * frame[e, i, 0]
-            _cross(omega[e], arm, tmp)
-            _cross(omega[e], tmp, tmp2)
-            _cross(alpha[e], arm, bias)
-            for i in range(3):
-                node_velocity[t, i] = node_velocity[s, i] + tmp[i]
-                node_acceleration[t, i] = node_acceleration[s, i] + bias[i] + tmp2[i]
-            for axis in range(2):
-                for i in range(3):
-                    arm[i] = frame[e, i, axis + 1]
-                _cross(omega[e], arm, tmp)
-                _cross(omega[e], tmp, tmp2)
-                _cross(alpha[e], arm, bias)
-                for i in range(3):
-                    frame_velocity[e, axis, i] = tmp[i]
-                    frame_acceleration[e, axis, i] = bias[i] + tmp2[i]
+            for point in range(3):  # the link's end (its arm), then its y and z axes
+                scale = length[e] if point == 0 else 1.0
+                dx, dy, dz = (scale * frame[e, 0, point], scale * frame[e, 1, point],
+                              scale * frame[e, 2, point])
+                ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
+                uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
+                gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+                if point == 0:
+                    node_velocity[t, 0] = node_velocity[s, 0] + ux
+                    node_velocity[t, 1] = node_velocity[s, 1] + uy
+                    node_velocity[t, 2] = node_velocity[s, 2] + uz
+                    node_acceleration[t, 0] = node_acceleration[s, 0] + gx + uux
+                    node_acceleration[t, 1] = node_acceleration[s, 1] + gy + uuy
+                    node_acceleration[t, 2] = node_acceleration[s, 2] + gz + uuz
+                else:
+                    frame_velocity[e, point - 1, 0] = ux
+                    frame_velocity[e, point - 1, 1] = uy
+                    frame_velocity[e, point - 1, 2] = uz
+                    frame_acceleration[e, point - 1, 0] = gx + uux
+                    frame_acceleration[e, point - 1, 1] = gy + uuy
+                    frame_acceleration[e, point - 1, 2] = gz + uuz
 
 
 @_jit
@@ -291,43 +302,45 @@ def generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_mode
     (the node loads beyond each joint) and subtree_moment (E, 3) (their moment about the
     joint's node, pure moments included)."""
     out[:] = 0.0
-    tmp = np.empty(3)
-    arm = np.empty(3)
-    g = np.empty(3)
-    for e in range(parent.size):
-        subtree_force[e] = 0.0
-        subtree_moment[e] = 0.0
+    subtree_force[:] = 0.0
+    subtree_moment[:] = 0.0
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree + 1] - 1, tree_edges[tree] - 1, -1):
             s, t, owner = start[e], end[e], load_end[e]
-            for i in range(3):
-                if owner >= 0:
-                    subtree_force[e, i] += node_load[owner, i]
-                    subtree_moment[e, i] += node_moment[owner, i]
-                arm[i] = position[t, i] - position[s, i]
-            _cross(arm, subtree_force[e], tmp)
-            for i in range(3):
-                subtree_moment[e, i] += tmp[i]
+            fx, fy, fz = subtree_force[e, 0], subtree_force[e, 1], subtree_force[e, 2]
+            mx, my, mz = subtree_moment[e, 0], subtree_moment[e, 1], subtree_moment[e, 2]
+            if owner >= 0:
+                fx, fy, fz = fx + node_load[owner, 0], fy + node_load[owner, 1], fz + node_load[
+                    owner, 2]
+                mx, my, mz = (mx + node_moment[owner, 0], my + node_moment[owner, 1],
+                              mz + node_moment[owner, 2])
+            cx, cy, cz = _cross3(position[t, 0] - position[s, 0], position[t, 1] - position[s, 1],
+                                 position[t, 2] - position[s, 2], fx, fy, fz)
+            mx, my, mz = mx + cx, my + cy, mz + cz
             for axis in range(2):
-                for i in range(3):
-                    arm[i] = frame[e, i, axis + 1]
-                _cross(arm, frame_load[e, axis], tmp)
-                for i in range(3):
-                    subtree_moment[e, i] += tmp[i]
+                cx, cy, cz = _cross3(frame[e, 0, axis + 1], frame[e, 1, axis + 1],
+                                     frame[e, 2, axis + 1], frame_load[e, axis, 0],
+                                     frame_load[e, axis, 1], frame_load[e, axis, 2])
+                mx, my, mz = mx + cx, my + cy, mz + cz
+            subtree_force[e, 0], subtree_force[e, 1], subtree_force[e, 2] = fx, fy, fz
+            subtree_moment[e, 0], subtree_moment[e, 1], subtree_moment[e, 2] = mx, my, mz
             p = parent[e]
             if p >= 0:
-                for i in range(3):
-                    subtree_force[p, i] += subtree_force[e, i]
-                    subtree_moment[p, i] += subtree_moment[e, i]
-            for j in range(3):
-                g[j] = (joint_map[e, 0, j] * subtree_moment[e, 0]
-                        + joint_map[e, 1, j] * subtree_moment[e, 1]
-                        + joint_map[e, 2, j] * subtree_moment[e, 2])
+                subtree_force[p, 0] += fx
+                subtree_force[p, 1] += fy
+                subtree_force[p, 2] += fz
+                subtree_moment[p, 0] += mx
+                subtree_moment[p, 1] += my
+                subtree_moment[p, 2] += mz
+            a_ = _load(joint_map, e)
+            gx = a_[0] * mx + a_[3] * my + a_[6] * mz
+            gy = a_[1] * mx + a_[4] * my + a_[7] * mz
+            gz = a_[2] * mx + a_[5] * my + a_[8] * mz
             for k in range(m):
-                out[k0 + k] += (theta_modes[e, 0, k] * g[0] + theta_modes[e, 1, k] * g[1]
-                                + theta_modes[e, 2, k] * g[2])
+                out[k0 + k] += (theta_modes[e, 0, k] * gx + theta_modes[e, 1, k] * gy
+                                + theta_modes[e, 2, k] * gz)
 
 
 @_jit
