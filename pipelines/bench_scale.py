@@ -11,7 +11,8 @@
 Every stage is a fresh process, as ``make`` runs them, so imports and numba's cache loads
 count. Outputs go to a scratch folder (``--out``), not to outputs/runs.
 
-Usage: python pipelines/bench_scale.py [--out outputs/bench/scale] [--skip-render]
+Usage: python pipelines/bench_scale.py [--out outputs/bench/scale] [--skip-render] [--mohawk]
+(--mohawk: the mohawk only.) The summary ends with the mohawk's steps/s, PASS or FAIL.
 Writes scale.csv there.
 """
 
@@ -50,13 +51,14 @@ def _stage(name: str, arguments: list[str]) -> tuple[float, str]:
     return wall, done.stdout + done.stderr
 
 
-def _run_rate(trajectory: Path) -> tuple[float, float]:
-    """(steps/s of the stepping loop, force evaluations per step) of a trajectory file."""
+def _run_rate(trajectory: Path) -> tuple[float, float, float]:
+    """(steps/s of the stepping loop, force evaluations per step, the loop's wall s) of a
+    trajectory file."""
     import h5py
 
     with h5py.File(trajectory, "r") as h5:
-        steps = int(h5.attrs["steps"])
-        return steps / float(h5.attrs["wall_time_s"]), float(h5.attrs["iterations_per_step"])
+        steps, wall = int(h5.attrs["steps"]), float(h5.attrs["wall_time_s"])
+        return steps / wall, float(h5.attrs["iterations_per_step"]), wall
 
 
 def structure(name: str, mesh: str, scenario: str, folder: Path, *, render: bool) -> dict:
@@ -71,7 +73,8 @@ def structure(name: str, mesh: str, scenario: str, folder: Path, *, render: bool
     row["modes_report"] = text.splitlines()[0] if text else ""
     row["run_s"], _ = _stage("run", ["run", scenario, "--graph", str(graph), "--modes",
                                      str(modes), "-o", str(trajectory)])
-    row["steps_per_second"], row["evaluations_per_step"] = _run_rate(trajectory)
+    row["steps_per_second"], row["evaluations_per_step"], loop_s = _run_rate(trajectory)
+    row["run_outside_loop_s"] = row["run_s"] - loop_s  # start-up, frames written, exit
     row["render_s"] = 0.0
     if render:
         row["render_s"], _ = _stage("render", ["render", str(trajectory), "--graph",
@@ -91,14 +94,18 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench" / "scale")
     parser.add_argument("--skip-render", action="store_true", help="koala without render")
+    parser.add_argument("--mohawk", action="store_true", help="the mohawk only (no koala)")
     args = parser.parse_args()
-    koala = structure("koala", "configs/meshes/koala_50k.obj",
-                      "configs/scenarios/koala/gravity.yaml", args.out,
-                      render=not args.skip_render)
+    rows = []
+    if not args.mohawk:
+        rows.append(structure("koala", "configs/meshes/koala_50k.obj",
+                              "configs/scenarios/koala/gravity.yaml", args.out,
+                              render=not args.skip_render))
     mohawk = structure("mohawk", "configs/meshes/hair/tressfx_ratboy_mohawk_v4.polyline.obj",
                        "configs/scenarios/mohawk/gravity.yaml", args.out, render=False)
+    rows.append(mohawk)
     print("stage wall times through the CLI (s; fresh processes, modes recomputed)")
-    for row in (koala, mohawk):
+    for row in rows:
         print(f"  {row['structure']:7s} build {row['build_s']:6.1f}  modes {row['modes_s']:6.1f}"
               f"  run {row['run_s']:6.1f}  render {row['render_s']:6.1f}  total "
               f"{row['total_s']:6.1f}   stepping {row['steps_per_second']:7.1f} steps/s "
@@ -106,15 +113,21 @@ def main() -> int:
         print(f"          CPU   {row['build_cpu_s']:6.1f}        {row['modes_cpu_s']:6.1f}"
               f"      {row['run_cpu_s']:6.1f}         {row['render_cpu_s']:6.1f}        "
               f"{row['total_cpu_s']:6.1f}")
-    print(f"koala end to end {koala['total_s']:.0f} s wall ({koala['total_cpu_s']:.0f} s CPU) "
-          f"<= {BUDGET_S:.0f} s: {koala['total_s'] <= BUDGET_S}"
-          + ("" if not args.skip_render else " (no render)"))
-    print(f"mohawk {mohawk['steps_per_second']:.0f} >= {TARGET_STEPS_PER_S:.0f} steps/s: "
-          f"{mohawk['steps_per_second'] >= TARGET_STEPS_PER_S}")
+        print(f"          run outside the stepping loop (start-up, frames written) "
+              f"{row['run_outside_loop_s']:.1f} s")
+    if not args.mohawk:
+        koala = rows[0]
+        print(f"koala end to end {koala['total_s']:.0f} s wall ({koala['total_cpu_s']:.0f} s "
+              f"CPU) <= {BUDGET_S:.0f} s: {koala['total_s'] <= BUDGET_S}"
+              + ("" if not args.skip_render else " (no render)"))
+    rate = mohawk["steps_per_second"]
+    print(f"mohawk {mohawk['evaluations_per_step']:.2f} force evaluations per step: "
+          f"{rate:.1f} steps/s (target >= {TARGET_STEPS_PER_S:.0f}): "
+          f"{'PASS' if rate >= TARGET_STEPS_PER_S else 'FAIL'}")
     with (args.out / "scale.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(koala))
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
         writer.writeheader()
-        writer.writerows([koala, mohawk])
+        writer.writerows(rows)
     print(f"wrote {args.out / 'scale.csv'}")
     return 0
 

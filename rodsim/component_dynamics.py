@@ -28,7 +28,7 @@ from rodsim.warp_blocks import (
 from rodsim.warp_kernels import HAVE_NUMBA
 
 METHODS = ("modal_warping", "modal_warping_explicit", "linear_modal")
-BLOCK_NODES = 32  # one block per TressFX strand (32 points); longer components span more
+BLOCK_NODES = 32  # nodes per lane: one TressFX strand; longer components span more lanes
 # Mode data in float32 (arithmetic stays float64): hair's blocks (27 MB in float64 for the
 # mohawk) then fit the cache. Measured on the mohawk, 100 steps of gravity: positions move
 # by at most 3.6e-6 m (median 1e-10 m) of 0.36 m of motion, 7x what the Newton tolerance
@@ -79,7 +79,7 @@ class ComponentStepper:
         self._blocks = self._loads = None
         if HAVE_NUMBA and self.warping:
             self._blocks = block_component_modes(basis.node_shape, self.rest,
-                                                 basis.node_component, size=BLOCK_NODES,
+                                                 basis.node_component, length=BLOCK_NODES,
                                                  dtype=MODE_DTYPE)
             self._loads = block_loads(self._blocks, self.world_values)
         self._cached = (None, None)

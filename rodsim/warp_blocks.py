@@ -40,8 +40,12 @@ import numpy as np
 
 from rodsim.warp_kernels import HAVE_NUMBA, numba
 
-BLOCK = 128  # nodes per block (5-10% faster than 64); the Jacobian's float32 scratch is
-# 2 x 3 m BLOCK x 4 bytes: in L1 up to m = 8, in L2 beyond
+LANES = 8  # lanes of a block, each along the nodes of one component (one AVX-512 vector)
+BLOCK = 128  # nodes per block of a global basis (5-10% faster than 64); the Jacobian's
+# float32 scratch is 2 x 3 m BLOCK x 4 bytes: in L1 up to m = 8, in L2 beyond
+STRAND = 32  # nodes per lane of a per-component basis (one TressFX strand)
+SIZES = (BLOCK, LANES * STRAND)  # block sizes: each compiles a kernel of its own (the size
+# is a compile-time constant there, which the vectorizer needs for the sums: 2x slower else)
 
 # The rotation coefficients a = sin t / t, b = (1 - cos t) / t^2, c = (t - sin t) / t^3
 # without sin and cos calls, so that they vectorize: with x = t / 4, Taylor series in x^2
@@ -64,7 +68,8 @@ SERIES_LIMIT = (2.0 * math.pi) ** 2
 class BlockedModes:
     """Modes of ``node_count`` nodes in blocks (see the module docstring).
 
-    A block holds nodes of one component of a per-component basis (``rodsim.modes.
+    A block has ``LANES`` lanes of ``size / LANES`` consecutive slots each;
+    a lane holds nodes of one component of a per-component basis (``rodsim.modes.
     ComponentModalBasis``), whose modes are a slice of the amplitude vector; a global basis
     is one component.
 
@@ -74,19 +79,22 @@ class BlockedModes:
         rest: (block_count, 3, size) float64 rest positions, m (zeros where padded).
         node_index: (block_count, size) int64: the node (0..node_count-1, the order of the
             arrays given to the builder) in each slot, -1 where padded.
-        block_mode: (block_count,) int64 index of the block's first mode in q.
-        block_component: (block_count,) int64 the block's component (Newton block).
+        lane_mode: (block_count, LANES) int64 index of each lane's first mode in q.
+        lane_component: (block_count, LANES) int64 each lane's component (Newton block);
+            an empty lane has the last lane's (its data are zeros).
         component_count: components (1 for a global basis).
         nodes: (node_count,) int64 graph node indices of the nodes.
+        local: every block holds whole components (so Newton iterates block by block).
     """
 
     data: np.ndarray
     rest: np.ndarray
     node_index: np.ndarray
-    block_mode: np.ndarray
-    block_component: np.ndarray
+    lane_mode: np.ndarray
+    lane_component: np.ndarray
     component_count: int
     nodes: np.ndarray
+    local: bool = False
 
     @property
     def node_count(self) -> int:
@@ -102,19 +110,36 @@ class BlockedModes:
         return int(self.data.shape[0])
 
 
-def _layout(node_component: np.ndarray, size: int) -> np.ndarray:
-    """(block_count, size) node slots: each component's nodes in order, in blocks of
-    ``size`` that hold one component only, padded with -1."""
+def _layout(node_component: np.ndarray, length: int) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Node slots (block_count, LANES length), lane components (block_count, LANES) and
+    whether every block holds whole components: each component's nodes in order,
+    ``length`` to a lane (slots lane length .. lane length + length - 1), its lanes one
+    after the other, starting a new block where a component would straddle one that it
+    fits in; slots padded with -1, a padding lane given the component before it."""
     order = np.argsort(node_component, kind="stable")
     labels, starts, counts = np.unique(node_component[order], return_index=True,
                                        return_counts=True)
-    blocks = -(-counts // size)
-    slots = np.full((int(blocks.sum()), size), -1, dtype=np.int64)
-    first_block = np.concatenate([[0], np.cumsum(blocks)[:-1]])
+    lanes = -(-counts // length)  # lanes of each component
+    first = np.zeros(labels.size, dtype=np.int64)
+    position = 0
+    for index, needed in enumerate(lanes.tolist()):  # per component, set-up only
+        if needed <= LANES and position % LANES + needed > LANES:
+            position += LANES - position % LANES
+        first[index] = position
+        position += needed
+    block_count = -(-position // LANES)
+    slots = np.full((block_count, LANES * length), -1, dtype=np.int64)
     rank = np.arange(order.size) - np.repeat(starts, counts)  # position in its component
     owner = np.repeat(np.arange(labels.size), counts)
-    slots[first_block[owner] + rank // size, rank % size] = order
-    return slots
+    lane = first[owner] + rank // length
+    slots[lane // LANES, (lane % LANES) * length + rank % length] = order
+    component = np.full(block_count * LANES, -1, dtype=np.int64)
+    component[np.repeat(first, lanes) + np.arange(int(lanes.sum())) - np.repeat(
+        np.cumsum(lanes) - lanes, lanes)] = np.repeat(labels, lanes)
+    filled = np.maximum.accumulate(np.where(component >= 0, np.arange(component.size), 0))
+    component = component[filled] if component.size else component
+    whole = bool(np.all(lanes <= LANES) and np.array_equal(labels, np.arange(labels.size)))
+    return slots, np.maximum(component, 0).reshape(block_count, LANES), whole
 
 
 def _gather(array: np.ndarray, slots: np.ndarray, dtype) -> np.ndarray:
@@ -130,30 +155,29 @@ def block_modes(phi: np.ndarray, rest: np.ndarray, nodes: np.ndarray, *,
     ``dynamics._modal_slices``) and rest positions ``rest`` (n, 3) m of graph nodes
     ``nodes`` (n,)."""
     n = phi.shape[0]
-    slots = _layout(np.zeros(n, dtype=np.int64), BLOCK)
+    slots, component, _ = _layout(np.zeros(n, dtype=np.int64), BLOCK // LANES)
     return BlockedModes(data=_gather(phi, slots, dtype), rest=_gather(rest, slots, np.float64),
-                        node_index=slots, block_mode=np.zeros(slots.shape[0], dtype=np.int64),
-                        block_component=np.zeros(slots.shape[0], dtype=np.int64),
-                        component_count=1, nodes=np.asarray(nodes, dtype=np.int64))
+                        node_index=slots, lane_mode=np.zeros_like(component),
+                        lane_component=component, component_count=1,
+                        nodes=np.asarray(nodes, dtype=np.int64), local=False)
 
 
 def block_component_modes(node_shape: np.ndarray, rest: np.ndarray,
-                          node_component: np.ndarray, *, size: int = 32,
+                          node_component: np.ndarray, *, length: int = STRAND,
                           dtype=np.float64) -> BlockedModes:
     """Blocks of a per-component basis: ``node_shape`` (N, 6, m) each node's rows in its
     component's m modes, ``node_component`` (N,) component c owning modes c m .. c m + m - 1,
-    in blocks of ``size`` nodes (one of ``SIZES``; 32: one TressFX strand)."""
-    if size not in SIZES:
-        raise ValueError(f"block size {size}: kernels are compiled for {SIZES}")
-    slots = _layout(node_component, size)
-    owner = node_component[slots[:, 0]]
+    ``length`` nodes to a lane (LANES ``length`` one of ``SIZES``; 32: one TressFX strand)."""
+    if LANES * length not in SIZES:
+        raise ValueError(f"lane length {length}: kernels are compiled for blocks of {SIZES} "
+                         f"nodes, {LANES} lanes")
+    slots, component, whole = _layout(node_component, length)
     m = node_shape.shape[2]
     return BlockedModes(data=_gather(node_shape, slots, dtype),
                         rest=_gather(rest, slots, np.float64), node_index=slots,
-                        block_mode=(owner * m).astype(np.int64),
-                        block_component=owner.astype(np.int64),
+                        lane_mode=component * m, lane_component=component,
                         component_count=int(node_component.max(initial=-1)) + 1,
-                        nodes=np.arange(node_shape.shape[0], dtype=np.int64))
+                        nodes=np.arange(node_shape.shape[0], dtype=np.int64), local=whole)
 
 
 def block_loads(modes: BlockedModes, values: np.ndarray) -> np.ndarray:
@@ -207,15 +231,23 @@ if HAVE_NUMBA:
     # references of every view it makes with an atomic instruction, and in these loops
     # that cost more than the arithmetic (measured: blocks of 32 nodes ran 2x slower).
     @numba.njit(**_INLINE)
-    def _combine(size, data, block, row, q, first, out):
-        """out[r, i] = sum_k data[block, row + r, k, i] q[first + k], r = 0..2."""
+    def _combine(size, data, block, row, q, lane_mode, uniform, out):
+        """out[r, i] = sum_k data[block, row + r, k, i] q[lane_mode[block, lane] + k] with
+        the lane of slot i, r = 0..2."""
+        length = size // LANES
         for r in range(3):
             for i in range(size):
                 out[r, i] = 0.0
             for k in range(data.shape[2]):
-                qk = q[first + k]
-                for i in range(size):
-                    out[r, i] += data[block, row + r, k, i] * qk
+                if uniform:
+                    qk = q[lane_mode[block, 0] + k]
+                    for i in range(size):
+                        out[r, i] += data[block, row + r, k, i] * qk
+                else:
+                    for s in range(LANES):
+                        qk = q[lane_mode[block, s] + k]
+                        for j in range(length):
+                            out[r, s * length + j] += data[block, row + r, k, s * length + j] * qk
 
     @numba.njit(**_INLINE)
     def _turn(size, w, a, b, v, row, sign):
@@ -232,38 +264,85 @@ if HAVE_NUMBA:
             v[row + 1, i] = v1 + sa * x1 + b[i] * (w2 * x0 - w0 * x2)
             v[row + 2, i] = v2 + sa * x2 + b[i] * (w0 * x1 - w1 * x0)
 
+    # Sums over a compile-time count of slots (size or size // LANES), which they vectorize.
     @numba.njit(**_INLINE)
-    def _scatter(size, values, node_index, block, out):
-        """out[node] = values[:, i] (3 rows) for the slots of ``block`` that hold a node."""
+    def _sum(values, row, start, count):
+        total = 0.0
+        for j in range(count):
+            total += values[row, start + j]
+        return total
+
+    @numba.njit(**_INLINE)
+    def _row_sums(left, right, k, k2, l, start, count):
+        """(sum left_k . right_l, sum left_k2 . right_l) over slots start .. start + count."""
+        first_row = np.float32(0.0)
+        second_row = np.float32(0.0)
+        for j in range(count):
+            i = start + j
+            first_row += (left[k, 0, i] * right[0, l, i] + left[k, 1, i] * right[1, l, i]
+                          + left[k, 2, i] * right[2, l, i])
+            second_row += (left[k2, 0, i] * right[0, l, i] + left[k2, 1, i] * right[1, l, i]
+                           + left[k2, 2, i] * right[2, l, i])
+        return first_row, second_row
+
+    @numba.njit(**_INLINE)
+    def _scatter(size, values, node_index, block, on, out):
+        """out[node] = values[:, i] (3 rows) for the slots of ``block`` that hold a node, in
+        the lanes that are ``on``."""
         for i in range(size):
             node = node_index[block, i]
-            if node >= 0:
+            if node >= 0 and on[i // (size // LANES)]:
                 for r in range(3):
                     out[node, r] = values[r, i]
 
+    # The pass, its work arrays and Newton's iterations are inlined where they are used, so
+    # that LLVM sees the work arrays allocated there: taken as arguments, it cannot rule out
+    # that they alias, and the Jacobian ran 1.5-2x slower.
+    @numba.njit(**_INLINE)
+    def _scratch(size, m):
+        """Work arrays of ``_pass_blocks``."""
+        return (np.empty((3, size)), np.empty((3, size)), np.zeros((6, size)), np.empty(size),
+                np.empty(size), np.empty(size), np.empty(size), np.empty(LANES, dtype=np.bool_),
+                np.empty((3, m, size), dtype=np.float32),
+                np.empty((m, 3, size), dtype=np.float32), np.empty((m, size)),
+                np.empty((3, size), dtype=np.float32), np.empty(size, dtype=np.float32),
+                np.empty(size, dtype=np.float32))
+
     @numba.njit(**_JIT)
-    def _block_pass(size, data, node_index, block_mode, block_component, loads, coefficients,
-                    q, rest, force, jacobian, do_force, do_jacobian, positions, do_positions,
-                    velocity_q, velocities, do_velocities, rotations, do_rotations, active):
-        """One pass over the blocks (layouts of ``BlockedModes``; ``size`` = data.shape[3],
-        a compile-time constant so that the Jacobian's sums vectorize): sets force (K,)
-        and jacobian (C, m, m) when asked (K amplitudes, C components); writes positions,
-        velocities and rotations (node_count, 3) when asked. Only the blocks of components
-        with ``active`` (C,) True are visited (and only their force and Jacobian set)."""
+    def _block_pass(size, arguments):
+        """``_pass_blocks`` over all the blocks."""
         numba.literally(size)
+        data = arguments[0]
+        _pass_blocks(size, arguments, 0, data.shape[0], _scratch(size, data.shape[2]))
+
+    @numba.njit(**_INLINE)
+    def _pass_blocks(size, arguments, first_block, last_block, scratch):
+        """One pass over blocks first_block .. last_block - 1 (layouts of ``BlockedModes``;
+        ``size`` = data.shape[3], a compile-time constant so that the sums vectorize):
+        sets force (K,) and jacobian (C, m, m) of their components when asked (K
+        amplitudes, C components); writes positions, velocities and rotations
+        (node_count, 3) when asked. Only the lanes of components with ``active`` (C,) True
+        count (only their force, Jacobian and nodes are set). ``torque``: whether the loads
+        have moments (their rows 3..5 are zero otherwise). ``arguments``: (data,
+        node_index, lane_mode, lane_component, loads, torque, coefficients, q, rest, force,
+        jacobian, do_force, do_jacobian, positions, do_positions, velocity_q, velocities,
+        do_velocities, rotations, do_rotations, active); ``scratch``: from ``_scratch``."""
+        (data, node_index, lane_mode, lane_component, loads, torque, coefficients, q, rest,
+         force, jacobian, do_force, do_jacobian, positions, do_positions, velocity_q,
+         velocities, do_velocities, rotations, do_rotations, active) = arguments
+        w, u, g, t2, a, b, c, on, right, left, partial, w32, b32, c32 = scratch
         m = data.shape[2]
-        w = np.empty((3, size))
-        u = np.empty((3, size))
-        g = np.empty((6, size))
-        t2 = np.empty(size)
-        a = np.empty(size)
-        b = np.empty(size)
-        c = np.empty(size)
-        right = np.empty((3, m, size), dtype=np.float32)
-        left = np.empty((m, 3, size), dtype=np.float32)
-        partial = np.empty((m, size))
-        for component in range(active.shape[0]):
-            if active[component]:
+        load_rows = 6 if torque else 3
+        length = size // LANES
+        # Zero what is summed: for every component in a pass over all the blocks (one
+        # with no nodes too), else for those of the blocks' lanes (consecutive).
+        whole = first_block == 0 and last_block == data.shape[0]
+        last = -1
+        for index in range(active.shape[0] if whole else (last_block - first_block) * LANES):
+            component = index if whole else lane_component[first_block + index // LANES,
+                                                           index % LANES]
+            if component != last and active[component]:
+                last = component
                 if do_force:
                     for k in range(component * m, component * m + m):
                         force[k] = 0.0
@@ -271,31 +350,36 @@ if HAVE_NUMBA:
                     for k in range(m):
                         for l in range(m):
                             jacobian[component, k, l] = 0.0
-        for block in range(data.shape[0]):
-            component = block_component[block]
-            if not active[component]:
+        for block in range(first_block, last_block):
+            visit = False
+            uniform = True
+            first = lane_mode[block, 0]
+            for s in range(LANES):
+                on[s] = active[lane_component[block, s]]
+                visit = visit or on[s]
+                uniform = uniform and lane_mode[block, s] == first
+            if not visit:
                 continue
-            first = block_mode[block]
-            _combine(size, data, block, 3, q, first, w)
+            _combine(size, data, block, 3, q, lane_mode, uniform, w)
             for i in range(size):
                 t2[i] = w[0, i] * w[0, i] + w[1, i] * w[1, i] + w[2, i] * w[2, i]
             _coefficients(t2, a, b, c)
             if do_rotations:
-                _scatter(size, w, node_index, block, rotations)
+                _scatter(size, w, node_index, block, on, rotations)
             if do_positions:
-                _combine(size, data, block, 0, q, first, u)
+                _combine(size, data, block, 0, q, lane_mode, uniform, u)
                 _turn(size, w, b, c, u, 0, 1.0)  # R~(w) u
                 for r in range(3):
                     for i in range(size):
                         u[r, i] += rest[block, r, i]
-                _scatter(size, u, node_index, block, positions)
+                _scatter(size, u, node_index, block, on, positions)
             if do_velocities:
-                _combine(size, data, block, 0, velocity_q, first, u)
+                _combine(size, data, block, 0, velocity_q, lane_mode, uniform, u)
                 _turn(size, w, a, b, u, 0, 1.0)  # R(w) u'
-                _scatter(size, u, node_index, block, velocities)
+                _scatter(size, u, node_index, block, on, velocities)
             if not do_force:
                 continue
-            for j in range(6):
+            for j in range(load_rows):
                 for i in range(size):
                     g[j, i] = 0.0
                 for p in range(loads.shape[1]):
@@ -303,44 +387,79 @@ if HAVE_NUMBA:
                     for i in range(size):
                         g[j, i] += cp * loads[block, p, j, i]
             _turn(size, w, a, b, g, 0, -1.0)  # R^T F_t
-            _turn(size, w, a, b, g, 3, -1.0)  # R^T F_r
-            for k in range(m):  # elementwise first, one sum per mode
+            if torque:
+                _turn(size, w, a, b, g, 3, -1.0)  # R^T F_r
+            for k in range(m):  # elementwise first, one sum per mode (per lane)
                 for i in range(size):
                     partial[k, i] = data[block, 0, k, i] * g[0, i]
-                for j in range(1, 6):
+                for j in range(1, load_rows):
                     for i in range(size):
                         partial[k, i] += data[block, j, k, i] * g[j, i]
-                total = 0.0
-                for i in range(size):
-                    total += partial[k, i]
-                force[first + k] += total
+                if uniform:
+                    force[first + k] += _sum(partial, k, 0, size)
+                else:
+                    for s in range(LANES):
+                        if on[s]:
+                            force[lane_mode[block, s] + k] += _sum(partial, k, s * length,
+                                                                   length)
             if not do_jacobian:
                 continue
             # The Jacobian only shapes the Newton matrix, so float32 is ample for it (the
             # residual, in float64, decides convergence); it halves the cost of the
             # 3 m^2 products per node, which dominate (pipelines/bench_step.py).
-            # right_l = J_r(w) Psi_l = Psi_l - b w x Psi_l + c w x (w x Psi_l), per mode l.
+            # right_l = J_r(w) Psi_l = Psi_l - b w x Psi_l + c w x (w x Psi_l), per mode l,
+            # and left_k, in float32 too (twice the lanes).
+            for r in range(3):
+                for i in range(size):
+                    w32[r, i] = w[r, i]
+            for i in range(size):
+                b32[i] = b[i]
+                c32[i] = c[i]
             for l in range(m):
                 for i in range(size):
-                    w0, w1, w2 = w[0, i], w[1, i], w[2, i]
-                    p0, p1, p2 = data[block, 3, l, i], data[block, 4, l, i], data[block, 5, l, i]
+                    w0, w1, w2 = w32[0, i], w32[1, i], w32[2, i]
+                    p0 = np.float32(data[block, 3, l, i])
+                    p1 = np.float32(data[block, 4, l, i])
+                    p2 = np.float32(data[block, 5, l, i])
                     x0 = w1 * p2 - w2 * p1
                     x1 = w2 * p0 - w0 * p2
                     x2 = w0 * p1 - w1 * p0
-                    right[0, l, i] = p0 - b[i] * x0 + c[i] * (w1 * x2 - w2 * x1)
-                    right[1, l, i] = p1 - b[i] * x1 + c[i] * (w2 * x0 - w0 * x2)
-                    right[2, l, i] = p2 - b[i] * x2 + c[i] * (w0 * x1 - w1 * x0)
-            # left_k = Phi_t,k x G_t + Phi_r,k x G_r.
+                    right[0, l, i] = p0 - b32[i] * x0 + c32[i] * (w1 * x2 - w2 * x1)
+                    right[1, l, i] = p1 - b32[i] * x1 + c32[i] * (w2 * x0 - w0 * x2)
+                    right[2, l, i] = p2 - b32[i] * x2 + c32[i] * (w0 * x1 - w1 * x0)
+            # left_k = Phi_t,k x G_t + Phi_r,k x G_r (G_r = 0 without moments).
             for k in range(m):
-                for i in range(size):
-                    e0, e1, e2 = data[block, 0, k, i], data[block, 1, k, i], data[block, 2, k, i]
-                    h0, h1, h2 = data[block, 3, k, i], data[block, 4, k, i], data[block, 5, k, i]
-                    gt0, gt1, gt2 = g[0, i], g[1, i], g[2, i]
-                    gr0, gr1, gr2 = g[3, i], g[4, i], g[5, i]
-                    left[k, 0, i] = e1 * gt2 - e2 * gt1 + h1 * gr2 - h2 * gr1
-                    left[k, 1, i] = e2 * gt0 - e0 * gt2 + h2 * gr0 - h0 * gr2
-                    left[k, 2, i] = e0 * gt1 - e1 * gt0 + h0 * gr1 - h1 * gr0
+                if torque:
+                    for i in range(size):
+                        e0, e1, e2 = (data[block, 0, k, i], data[block, 1, k, i],
+                                      data[block, 2, k, i])
+                        h0, h1, h2 = (data[block, 3, k, i], data[block, 4, k, i],
+                                      data[block, 5, k, i])
+                        left[k, 0, i] = e1 * g[2, i] - e2 * g[1, i] + h1 * g[5, i] - h2 * g[4, i]
+                        left[k, 1, i] = e2 * g[0, i] - e0 * g[2, i] + h2 * g[3, i] - h0 * g[5, i]
+                        left[k, 2, i] = e0 * g[1, i] - e1 * g[0, i] + h0 * g[4, i] - h1 * g[3, i]
+                else:
+                    for i in range(size):
+                        e0, e1, e2 = (data[block, 0, k, i], data[block, 1, k, i],
+                                      data[block, 2, k, i])
+                        left[k, 0, i] = e1 * g[2, i] - e2 * g[1, i]
+                        left[k, 1, i] = e2 * g[0, i] - e0 * g[2, i]
+                        left[k, 2, i] = e0 * g[1, i] - e1 * g[0, i]
+            if not uniform:  # J[k, l] += sum_i left_k . right_l over each lane's slots
+                for s in range(LANES):
+                    if on[s]:
+                        component = lane_component[block, s]
+                        for k in range(0, m, 2):
+                            k2 = min(k + 1, m - 1)  # an odd last row: summed twice, kept once
+                            for l in range(m):
+                                first_row, second_row = _row_sums(left, right, k, k2, l,
+                                                                  s * length, length)
+                                jacobian[component, k, l] += first_row
+                                if k2 > k:
+                                    jacobian[component, k2, l] += second_row
+                continue
             # J[k, l] += sum_i left_k . right_l, two rows k at a time (fewer loads).
+            component = lane_component[block, 0]
             for k in range(0, m - 1, 2):
                 for l in range(m):
                     first_row = np.float32(0.0)
@@ -364,34 +483,17 @@ if HAVE_NUMBA:
                                       + left[k, 2, i] * right[2, l, i])
                     jacobian[component, k, l] += first_row
 
-    # Block sizes with compiled kernels of their own: the size is a compile-time constant
-    # there, which the vectorizer needs for the Jacobian's sums (2x slower otherwise).
-    @numba.njit(**_JIT)
-    def _block_pass_128(data, node_index, block_mode, block_component, loads, coefficients, q,
-                       rest, force, jacobian, do_force, do_jacobian, positions, do_positions,
-                       velocity_q, velocities, do_velocities, rotations, do_rotations, active):
-        _block_pass(128, data, node_index, block_mode, block_component, loads, coefficients, q,
-                        rest, force, jacobian, do_force, do_jacobian, positions, do_positions,
-                        velocity_q, velocities, do_velocities, rotations, do_rotations,
-                        active)
-
-    @numba.njit(**_JIT)
-    def _block_pass_32(data, node_index, block_mode, block_component, loads, coefficients, q,
-                       rest, force, jacobian, do_force, do_jacobian, positions, do_positions,
-                       velocity_q, velocities, do_velocities, rotations, do_rotations, active):
-        _block_pass(32, data, node_index, block_mode, block_component, loads, coefficients, q,
-                        rest, force, jacobian, do_force, do_jacobian, positions, do_positions,
-                        velocity_q, velocities, do_velocities, rotations, do_rotations,
-                        active)
-
-    @numba.njit(**_JIT)
-    def _solve_small(matrix, rhs, out):
-        """out = matrix^-1 rhs for a small dense matrix (Gaussian elimination with partial
-        pivoting on a copy; numpy's solve costs ~1 us of overhead per call, too much for
-        one system per hair strand)."""
-        n = rhs.shape[0]
-        a = matrix.copy()
-        x = rhs.copy()
+    @numba.njit(**_INLINE)
+    def _solve_small(system, component, rhs, out, base, a, x):
+        """out[base:base + n] = system[component]^-1 rhs[base:base + n] for a small dense
+        matrix (Gaussian elimination with partial pivoting in the work arrays a (n, n) and
+        x (n,), indexed, not sliced: numpy's solve costs ~1 us of overhead per call, too much
+        for one system per hair strand, and so did a copy and views per call)."""
+        n = x.shape[0]
+        for row in range(n):
+            x[row] = rhs[base + row]
+            for k in range(n):
+                a[row, k] = system[component, row, k]
         for col in range(n):
             pivot = col
             for row in range(col + 1, n):
@@ -411,13 +513,99 @@ if HAVE_NUMBA:
         for row in range(n - 1, -1, -1):
             total = x[row]
             for k in range(row + 1, n):
-                total -= a[row, k] * out[k]
-            out[row] = total / a[row, row]
+                total -= a[row, k] * out[base + k]
+            out[base + row] = total / a[row, row]
+
+    @numba.njit(**_INLINE)
+    def _newton(size, arguments, work, first_block, last_block, first_component,
+                last_component, renew):
+        """Newton iterations of ``_blocked_step`` for components first_component ..
+        last_component - 1, whose nodes are in blocks first_block .. last_block - 1.
+        Returns (force evaluations, Jacobians taken, converged, whether the Newton
+        matrices were set)."""
+        (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
+         coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
+         positions, fuse, system, have_system, out) = arguments
+        (q_hat, b0, value, jacobian, force, trial, residual, step, active, placed, empty,
+         scratch, small, small_rhs) = work
+        m = data.shape[2]
+        modes = range(first_component * m, last_component * m)
+        evaluations = 0
+        jacobians = 0
+        previous = np.inf
+        remaining = last_component - first_component
+        built = False
+        for iteration in range(iterations):
+            for k in modes:
+                trial[k] = q_hat[k] + b0[k] * force[k]
+            with_positions = fuse and iteration > 0
+            _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
+                                coefficients, trial, rest, value, jacobian, True, renew,
+                                positions, with_positions, q, empty, False, empty, False,
+                                active), first_block, last_block, scratch)
+            evaluations += 1
+            if renew:
+                jacobians += 1
+            left_total = 0.0
+            for component in range(first_component, last_component):
+                if not active[component]:
+                    continue
+                distance = 0.0
+                scale = 0.0
+                for k in range(component * m, component * m + m):
+                    value[k] += fixed[k]
+                    r = force[k] - value[k]
+                    distance += r * r
+                    scale += value[k] * value[k]
+                    if iteration > 0 and not renew:
+                        residual[k] = r - residual[k]  # the change of r over the step
+                    else:
+                        residual[k] = r
+                if math.sqrt(distance) <= tolerance * (math.sqrt(scale) + 1e-300):
+                    active[component] = False
+                    placed[component] = with_positions
+                    remaining -= 1
+                else:
+                    left_total += distance
+            if remaining == 0:
+                break
+            left_total = math.sqrt(left_total)
+            for component in range(first_component, last_component):
+                if not active[component]:
+                    continue
+                base = component * m
+                if renew:
+                    for k in range(m):
+                        for l in range(m):
+                            system[component, k, l] = -jacobian[component, k, l] * b0[base + l]
+                        system[component, k, k] += 1.0
+                elif iteration > 0:
+                    # Broyden: A += (dr - A df) df^T / (df . df), df = the last step.
+                    norm = 0.0
+                    for k in range(m):
+                        norm += step[base + k] * step[base + k]
+                    if norm > 0.0:
+                        for k in range(m):
+                            predicted = 0.0
+                            for l in range(m):
+                                predicted += system[component, k, l] * step[base + l]
+                            gap = (residual[base + k] - predicted) / norm
+                            for l in range(m):
+                                system[component, k, l] += gap * step[base + l]
+                for k in range(base, base + m):
+                    residual[k] = force[k] - value[k]
+                _solve_small(system, component, residual, step, base, small, small_rhs)
+                for k in range(base, base + m):
+                    step[k] = -step[k]
+                    force[k] += step[k]
+            built = True
+            # Renew the Jacobian when the components left stall (also the first time).
+            renew = left_total > 0.1 * previous
+            previous = left_total
+        return evaluations, jacobians, remaining == 0, built
 
     @numba.njit(**_JIT)
-    def _blocked_step(size, q, v, transition, load, data, node_index, block_mode,
-                      block_component, loads, coefficients, fixed, guess, use_guess, implicit,
-                      tolerance, iterations, rest, positions, fuse, system, have_system, out):
+    def _blocked_step(size, arguments):
         """One modal warping step. out (3, K) receives q1, v1 and the force. With ``fuse``
         (the force nodes are all the nodes) ``positions`` receive the positions at q1,
         each component's from its last force evaluation where it converged there.
@@ -427,9 +615,17 @@ if HAVE_NUMBA:
         components still iterating): ``system`` (C, m, m) holds the Newton matrices
         dr/df = I - J b0 (carried from the last step when ``have_system``), improved by
         a Broyden update after every iteration and renewed from the Jacobian whenever an
-        iteration fails to shrink the residual of the components left tenfold. Returns
-        (force evaluations, converged, positions written, have_system, Jacobians taken)."""
+        iteration fails to shrink the residual of the components left tenfold. With
+        ``local`` (each block holds whole components) the iterations run block by block,
+        while its mode data are in the cache. Returns (force evaluations (the most any
+        block took), converged, positions written, have_system, Jacobians taken).
+        ``arguments``: (q, v, transition, load, data, node_index, lane_mode, lane_component,
+        loads, torque, coefficients, fixed, guess, use_guess, implicit, tolerance,
+        iterations, rest, positions, fuse, system, have_system, out, local)."""
         numba.literally(size)
+        (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
+         coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
+         positions, fuse, system, have_system, out, local) = arguments
         count = q.shape[0]
         m = data.shape[2]
         components = system.shape[0]
@@ -441,96 +637,48 @@ if HAVE_NUMBA:
         jacobian = np.empty((components, m, m))
         force = np.empty(count)
         trial = np.empty(count)
-        residual = np.empty(count)
-        step = np.empty(count)
         empty = np.empty((1, 3))
         active = np.ones(components, dtype=np.bool_)
         placed = np.zeros(components, dtype=np.bool_)  # positions written at its q1
+        scratch = _scratch(size, m)
         evaluations = 0
         jacobians = 0
         converged = True
         if not implicit or not use_guess:
-            _block_pass(size, data, node_index, block_mode, block_component, loads,
-                        coefficients, q, rest, value, jacobian, True, False, empty, False, q,
-                        empty, False, empty, False, active)
+            _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
+                                coefficients, q, rest, value, jacobian, True, False, empty,
+                                False, q, empty, False, empty, False, active), 0,
+                         data.shape[0], scratch)
             evaluations += 1
             for k in range(count):
                 force[k] = value[k] + fixed[k]
         else:
             force[:] = guess
         if implicit:
-            previous = np.inf
-            remaining = components
-            renew = not have_system
-            for iteration in range(iterations):
-                for k in range(count):
-                    trial[k] = q_hat[k] + b0[k] * force[k]
-                with_positions = fuse and iteration > 0
-                _block_pass(size, data, node_index, block_mode, block_component, loads,
-                            coefficients, trial, rest, value, jacobian, True, renew,
-                            positions, with_positions, q, empty, False, empty, False, active)
-                evaluations += 1
-                if renew:
-                    jacobians += 1
-                left_total = 0.0
-                for component in range(components):
-                    if not active[component]:
-                        continue
-                    distance = 0.0
-                    scale = 0.0
-                    for k in range(component * m, component * m + m):
-                        value[k] += fixed[k]
-                        r = force[k] - value[k]
-                        distance += r * r
-                        scale += value[k] * value[k]
-                        if iteration > 0 and not renew:
-                            residual[k] = r - residual[k]  # the change of r over the step
-                        else:
-                            residual[k] = r
-                    if math.sqrt(distance) <= tolerance * (math.sqrt(scale) + 1e-300):
-                        active[component] = False
-                        placed[component] = with_positions
-                        remaining -= 1
-                    else:
-                        left_total += distance
-                if remaining == 0:
-                    break
-                left_total = math.sqrt(left_total)
-                for component in range(components):
-                    if not active[component]:
-                        continue
-                    base = component * m
-                    if renew:
-                        for k in range(m):
-                            for l in range(m):
-                                system[component, k, l] = (-jacobian[component, k, l]
-                                                           * b0[base + l])
-                            system[component, k, k] += 1.0
-                    elif iteration > 0:
-                        # Broyden: A += (dr - A df) df^T / (df . df), df = the last step.
-                        norm = 0.0
-                        for k in range(m):
-                            norm += step[base + k] * step[base + k]
-                        if norm > 0.0:
-                            for k in range(m):
-                                predicted = 0.0
-                                for l in range(m):
-                                    predicted += system[component, k, l] * step[base + l]
-                                gap = (residual[base + k] - predicted) / norm
-                                for l in range(m):
-                                    system[component, k, l] += gap * step[base + l]
-                    for k in range(base, base + m):
-                        residual[k] = force[k] - value[k]
-                    part = slice(base, base + m)
-                    _solve_small(system[component], residual[part], step[part])
-                    for k in range(base, base + m):
-                        step[k] = -step[k]
-                        force[k] += step[k]
-                have_system = True
-                # Renew the Jacobian when the components left stall (also the first time).
-                renew = left_total > 0.1 * previous
-                previous = left_total
-            converged = remaining == 0
+            work = (q_hat, b0, value, jacobian, force, trial, np.empty(count),
+                    np.empty(count), active, placed, empty, scratch, np.empty((m, m)),
+                    np.empty(m))
+            step_arguments = arguments[:-1]
+            built = True
+            if local:
+                most = 0
+                for block in range(data.shape[0]):
+                    group = _newton(size, step_arguments, work, block, block + 1,
+                                    lane_component[block, 0],
+                                    lane_component[block, LANES - 1] + 1, not have_system)
+                    most = max(most, group[0])
+                    jacobians = max(jacobians, group[1])
+                    converged = converged and group[2]
+                    built = built and group[3]
+                evaluations += most
+            else:
+                group = _newton(size, step_arguments, work, 0, data.shape[0], 0, components,
+                                not have_system)
+                evaluations += group[0]
+                jacobians = group[1]
+                converged = group[2]
+                built = group[3]
+            have_system = have_system or built
         for k in range(count):
             out[0, k] = q_hat[k] + b0[k] * force[k]
             out[1, k] = v_hat[k] + b1[k] * force[k]
@@ -545,37 +693,42 @@ if HAVE_NUMBA:
             for component in range(components):
                 missing[component] = not placed[component]
             if missing.any():
-                _block_pass(size, data, node_index, block_mode, block_component, loads,
-                            coefficients, out[0], rest, value, jacobian, False, False,
-                            positions, True, q, empty, False, empty, False, missing)
+                _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads,
+                                    torque, coefficients, out[0], rest, value, jacobian, False,
+                                    False, positions, True, q, empty, False, empty, False,
+                                    missing), 0, data.shape[0], scratch)
             written = True
         return evaluations, converged, written, have_system, jacobians
 
+    # One entry point per block size, the size a literal there (a literal argument given
+    # from Python would be dispatched anew at every call: 0.6 s); the arguments travel as
+    # one tuple.
     @numba.njit(**_JIT)
-    def _blocked_step_128(q, v, transition, load, data, node_index, block_mode, block_component,
-                         loads, coefficients, fixed, guess, use_guess, implicit, tolerance,
-                         iterations, rest, positions, fuse, system, have_system, out):
-        return _blocked_step(128, q, v, transition, load, data, node_index, block_mode,
-                                 block_component, loads, coefficients, fixed, guess, use_guess,
-                                 implicit, tolerance, iterations, rest, positions, fuse, system,
-                                 have_system, out)
+    def _pass_128(arguments):
+        return _block_pass(128, arguments)
 
     @numba.njit(**_JIT)
-    def _blocked_step_32(q, v, transition, load, data, node_index, block_mode, block_component,
-                         loads, coefficients, fixed, guess, use_guess, implicit, tolerance,
-                         iterations, rest, positions, fuse, system, have_system, out):
-        return _blocked_step(32, q, v, transition, load, data, node_index, block_mode,
-                                 block_component, loads, coefficients, fixed, guess, use_guess,
-                                 implicit, tolerance, iterations, rest, positions, fuse, system,
-                                 have_system, out)
+    def _pass_256(arguments):
+        return _block_pass(256, arguments)
 
-    _PASSES = {128: _block_pass_128, 32: _block_pass_32}
-    _STEPS = {128: _blocked_step_128, 32: _blocked_step_32}
-    SIZES = tuple(_PASSES)
-else:
-    SIZES = (BLOCK, 32)
+    @numba.njit(**_JIT)
+    def _step_128(arguments):
+        return _blocked_step(128, arguments)
+
+    @numba.njit(**_JIT)
+    def _step_256(arguments):
+        return _blocked_step(256, arguments)
+
+    _PASSES = {128: _pass_128, 256: _pass_256}
+    _STEPS = {128: _step_128, 256: _step_256}
 
 _NO_ROWS = np.empty((1, 3))
+
+
+def has_torque(loads: np.ndarray) -> bool:
+    """Whether blocked loads (``block_loads``) have moments: without them the kernels skip
+    the rotational rows."""
+    return bool(np.any(loads[:, :, 3:]))
 
 
 def _no_loads(modes: BlockedModes) -> np.ndarray:
@@ -606,13 +759,13 @@ def blocked_pass(modes: BlockedModes, q: np.ndarray, *, loads: np.ndarray | None
     if not do_force:
         loads, coefficients = _no_loads(modes), np.zeros(0)
     q = np.asarray(q, dtype=np.float64)
-    _PASSES[modes.data.shape[3]](
-                modes.data, modes.node_index, modes.block_mode, modes.block_component, loads,
-                np.asarray(coefficients, dtype=np.float64), q, modes.rest, force, jacobian,
-                do_force, do_force and with_jacobian, x, positions,
+    _PASSES[modes.data.shape[3]]((
+                modes.data, modes.node_index, modes.lane_mode, modes.lane_component, loads,
+                has_torque(loads), np.asarray(coefficients, dtype=np.float64), q, modes.rest,
+                force, jacobian, do_force, do_force and with_jacobian, x, positions,
                 q if velocity_q is None else np.asarray(velocity_q, dtype=np.float64), vel,
                 velocity_q is not None, rot, rotations,
-                np.ones(modes.component_count, dtype=np.bool_))
+                np.ones(modes.component_count, dtype=np.bool_)))
     out = {}
     if do_force:
         out["force"] = force
@@ -647,13 +800,14 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
                  coefficients: np.ndarray, fixed: np.ndarray, guess: np.ndarray | None,
                  implicit: bool, tolerance: float, iterations: int,
                  positions: np.ndarray | None, system: np.ndarray | None = None,
-                 have_system: bool = False) -> StepResult:
+                 have_system: bool = False, torque: bool | None = None) -> StepResult:
     """One compiled modal warping step over blocked modes (numba only).
 
     ``positions`` (n, 3): when given (the force nodes are all the nodes), it receives the
     positions at the step's end from the last force evaluation. ``system``
     (component_count, m, m): Newton matrices carried between steps (``have_system``: it
-    holds them); without it the Jacobian is taken at every step.
+    holds them); without it the Jacobian is taken at every step. ``torque``:
+    ``has_torque(loads)`` when known (found from ``loads`` otherwise).
     """
     count = q.shape[0]
     out = np.empty((3, count))
@@ -662,10 +816,11 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
     if system is None:
         m = modes.mode_count
         system, have_system = np.empty((modes.component_count, m, m)), False
-    evaluations, converged, written, have_system, jacobians = _STEPS[modes.data.shape[3]](
+    evaluations, converged, written, have_system, jacobians = _STEPS[modes.data.shape[3]]((
         q, v, propagator.transition, propagator.load, modes.data,
-        modes.node_index, modes.block_mode, modes.block_component, loads, coefficients, fixed,
+        modes.node_index, modes.lane_mode, modes.lane_component, loads,
+        has_torque(loads) if torque is None else torque, coefficients, fixed,
         guess if use_guess else q, use_guess, implicit, tolerance, iterations, modes.rest,
-        positions if fuse else _NO_ROWS, fuse, system, have_system, out)
+        positions if fuse else _NO_ROWS, fuse, system, have_system, out, modes.local))
     return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written,
                       have_system)
