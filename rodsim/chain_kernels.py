@@ -99,6 +99,19 @@ def _cross(u, v, out):
 
 
 @_jit
+def _joint(theta_modes, e, k0, m, values):
+    """Theta_e values[k0:k0 + m] as a 3-tuple: joint e's rotation vector (or its rate) for
+    the coordinates ``values`` of its tree."""
+    x = y = z = 0.0
+    for k in range(m):
+        value = values[k0 + k]
+        x += theta_modes[e, 0, k] * value
+        y += theta_modes[e, 1, k] * value
+        z += theta_modes[e, 2, k] * value
+    return x, y, z
+
+
+@_jit
 def _quadratic(tx, ty, tz, first, second):
     """I + first [theta]x + second [theta]x^2, row-major 9-tuple."""
     d = 1.0 - second * (tx * tx + ty * ty + tz * tz)
@@ -198,12 +211,7 @@ def pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_mod
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            tx = ty = tz = 0.0
-            for k in range(m):
-                qk = q[k0 + k]
-                tx += theta_modes[e, 0, k] * qk
-                ty += theta_modes[e, 1, k] * qk
-                tz += theta_modes[e, 2, k] * qk
+            tx, ty, tz = _joint(theta_modes, e, k0, m, q)
             rotation[e, 0], rotation[e, 1], rotation[e, 2] = tx, ty, tz
             co = coefficient[e]
             coefficients(tx * tx + ty * ty + tz * tz, co)
@@ -239,15 +247,8 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            rx = ry = rz = ax = ay = az = 0.0
-            for k in range(m):
-                vk, dk = rate[k0 + k], direction[k0 + k]
-                rx += theta_modes[e, 0, k] * vk
-                ry += theta_modes[e, 1, k] * vk
-                rz += theta_modes[e, 2, k] * vk
-                ax += theta_modes[e, 0, k] * dk
-                ay += theta_modes[e, 1, k] * dk
-                az += theta_modes[e, 2, k] * dk
+            rx, ry, rz = _joint(theta_modes, e, k0, m, rate)
+            ax, ay, az = _joint(theta_modes, e, k0, m, direction)
             co = coefficient[e]
             tx, ty, tz = _djl(rotation[e, 0], rotation[e, 1], rotation[e, 2], co[1], co[2],
                               co[3], co[4], rx, ry, rz, rx, ry, rz)
@@ -448,11 +449,7 @@ def rate_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            for i in range(3):
-                value = 0.0
-                for k in range(m):
-                    value += theta_modes[e, i, k] * rate[k0 + k]
-                joint_rate[i] = value
+            joint_rate[0], joint_rate[1], joint_rate[2] = _joint(theta_modes, e, k0, m, rate)
             rx = (joint_map[e, 0, 0] * joint_rate[0] + joint_map[e, 0, 1] * joint_rate[1]
                   + joint_map[e, 0, 2] * joint_rate[2])
             ry = (joint_map[e, 1, 0] * joint_rate[0] + joint_map[e, 1, 1] * joint_rate[1]
@@ -656,11 +653,7 @@ def bias_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
-            for i in range(3):
-                value = 0.0
-                for k in range(m):
-                    value += theta_modes[e, i, k] * rate[k0 + k]
-                joint_rate[i] = value
+            joint_rate[0], joint_rate[1], joint_rate[2] = _joint(theta_modes, e, k0, m, rate)
             djl_apply(rotation[e], coefficient[e], joint_rate, joint_rate, twist)
             for i in range(3):
                 rel[i] = (joint_map[e, i, 0] * joint_rate[0] + joint_map[e, i, 1] * joint_rate[1]
@@ -1066,13 +1059,8 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
             k0 = tree_modes[tree]
             m = tree_modes[tree + 1] - k0
             for e in range(tree_edges[tree], tree_edges[tree + 1]):
-                size2 = 0.0
-                for i in range(3):
-                    value = 0.0
-                    for k in range(m):
-                        value += theta_modes[e, i, k] * update[k0 + k]
-                    size2 += value * value
-                turn = max(turn, size2)
+                x, y, z = _joint(theta_modes, e, k0, m, update)
+                turn = max(turn, x * x + y * y + z * z)
         turn = math.sqrt(turn) * beta * dt * dt
         step = max_turn / turn if turn > max_turn else 1.0
         accepted[:] = a1
