@@ -39,11 +39,13 @@ are damped out; 1 is the energy-conserving average-acceleration rule). Each step
 for its acceleration by Newton iterations on the exact residual (``solver.tolerance``;
 at most ``solver.iterations`` updates, ``iterations_per_step`` counts the residual
 evaluations). The matrix holds the inertia, damping, gyroscopic, elastic and geometric
-terms and is renewed while convergence is slow; updates are shortened where they would
-turn a joint far or fail to lower the residual; a step that still does not converge is
-redone as two half steps (down to dt / 2^MAX_SPLIT; measured: needed only by the
-joint-space and 16-mode variants under sudden tip loads, never by the default basis on
-the paper cases). The settled state solves the static equations exactly, so it does not
+terms and is renewed while convergence is slow; between renewals it is carried from step
+to step (inverted, in ``State.solver_matrix``, so that a resumed run repeats the
+uninterrupted one) and corrected by Broyden's secant updates; updates are shortened where
+they would turn a joint far or fail to lower the residual; a step that still does not
+converge is redone as two half steps (down to dt / 2^MAX_SPLIT; measured: needed only by
+the joint-space and 16-mode variants under sudden tip loads, never by the default basis
+on the paper cases). The settled state solves the static equations exactly, so it does not
 depend on dt. ``State.q``, ``q_dot`` and ``q_ddot`` hold the reduced coordinates, their
 rates and the generalized-alpha acceleration, each (mode_count,).
 
