@@ -879,7 +879,8 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
               has_follower, with_scale, arrays):
     """The step's residual at the iterate a1 (into ``arrays``' residual); returns (its
     largest entry, the largest of its inertial, load and elastic parts when ``with_scale``,
-    else 0). Leaves the alpha point's pose, loads and subtree sums in ``arrays``."""
+    else 0). Leaves the alpha point's pose, loads and subtree sums in ``arrays``. Without
+    follower loads the moments do not turn: ``arrays``' moment must hold -node_torque."""
     (parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
      tree_modes, eigenvalue, edge_mass, section_inertia, rest_position) = structure
     (qb, vb, direction, position, frame, base, joint, rotation, coefficient, node_velocity,
@@ -897,23 +898,26 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
         direction[k] = (1.0 - alpha_m) * a1[k] + alpha_m * a[k] + mass_damping * vb[k]
     pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
          rest_position, position, frame, base, joint, rotation, coefficient)
-    world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, has_follower,
-                force, torque)
+    applied = node_force  # and ``moment`` holds -node_torque (``chain_step``)
+    if has_follower:
+        world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, True,
+                    force, torque)
+        applied = force
+        for n in range(node_count):
+            for i in range(3):
+                moment[n, i] = -torque[n, i]
     motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, base,
            joint, rotation, coefficient, vb, direction, node_velocity, frame_velocity,
            node_acc, frame_acc)
     consistent_mass(start, end, edge_mass, section_inertia, node_acc, frame_acc, node_load,
                     frame_load)
-    for n in range(node_count):
-        for i in range(3):
-            moment[n, i] = -torque[n, i]
     if with_scale:  # the inertial part; the load part is the rest of the pass below
         generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_modes, position,
                     frame, joint, node_load, frame_load, np.zeros((node_count, 3)), part,
                     subtree_force, subtree_moment)
     for n in range(node_count):
         for i in range(3):
-            node_load[n, i] -= force[n, i]
+            node_load[n, i] -= applied[n, i]
     generalized(parent, start, end, load_end, theta_modes, tree_edges, tree_modes, position, frame,
                 joint, node_load, frame_load, moment, residual, subtree_force, subtree_moment)
     size = scale = 0.0
@@ -1011,6 +1015,11 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     subtree_force, subtree_moment, residual, part = arrays[18], arrays[19], arrays[20], arrays[21]
     beta, refresh, max_turn, tolerance = settings[2], settings[7], settings[8], settings[6]
     q1, v1, a1 = out[0], out[1], out[2]
+    if not has_follower:  # the moments do not turn: negated once for every evaluation
+        moment = arrays[17]
+        for n in range(node_count):
+            for i in range(3):
+                moment[n, i] = -node_torque[n, i]
     # The predictor q1 = q + dt v (only when asked for), then a1 = a, kept when no worse.
     neutral, scale = np.inf, 0.0
     used = 0
