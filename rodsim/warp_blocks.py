@@ -1,15 +1,21 @@
 """Modal warping kernels over blocks of nodes, laid out so that LLVM vectorizes them.
 
-Layout. ``BlockedModes.data`` holds the modes of n nodes in blocks of ``size`` nodes
-(``BLOCK`` = 128 for a global basis, 32 for hair strands), shape (block_count, 6, m,
-size): DOF row j (u_x, u_y, u_z, psi_x, psi_y, psi_z) in world axes, mode k, then the
-block's nodes, zero-padded. Every inner loop runs over the contiguous nodes of one
-(j, k) row, so numba/LLVM turns it into SIMD code. Measured on blub_fish's modes (10,786
-nodes, 8 modes): the node-major (n, 6, m) layout of ``rodsim.warp_kernels`` compiles to
-scalar code, and w = Psi q over a plain (6, m, n) layout took 154 us against 33 us in
-blocks: its 24 streams, n doubles apart, conflict in the cache. Index arithmetic stays
-inside numba's multi-dimensional indexing: a flat signed offset made LLVM emit gathers
-(3x slower).
+Layout. ``BlockedModes.data`` holds the modes of n nodes in blocks of ``size`` nodes,
+shape (block_count, 6, m, size): DOF row j (u_x, u_y, u_z, psi_x, psi_y, psi_z) in world
+axes, mode k, then the block's nodes, zero-padded. Every inner loop runs over the
+contiguous nodes of one (j, k) row, so numba/LLVM turns it into SIMD code. Measured on
+blub_fish's modes (10,786 nodes, 8 modes): the node-major (n, 6, m) layout of
+``rodsim.warp_kernels`` compiles to scalar code, and w = Psi q over a plain (6, m, n)
+layout took 154 us against 33 us in blocks: its 24 streams, n doubles apart, conflict in
+the cache. Index arithmetic stays inside numba's multi-dimensional indexing: a flat signed
+offset made LLVM emit gathers (3x slower).
+
+A block has ``LANES`` = 8 lanes of consecutive slots, each holding nodes of one component
+(``BLOCK`` = 128 nodes, 16 a lane, for a global basis; 8 x 32 = 256 for hair, one strand a
+lane). The elementwise work runs over the whole block; only the sums (force, Jacobian)
+and amplitudes go lane by lane where a block's lanes belong to different components
+("uniform" blocks of one component sum over the whole block). Blocks of single 32-node
+strands cost ~50 ns per node and pass, lanes ~30 (the mohawk, 71,296 nodes).
 
 One compiled pass (``_block_pass``) does, for the nodes of a block set and modal
 amplitudes q, what a step needs from them, sharing w_i = Psi_i q and the rotation
@@ -17,7 +23,8 @@ coefficients a, b, c (``rodsim.rotations``) between its parts:
 
 - the modal force f = sum_i Phi_i^T diag(R_i^T, R_i^T) F_i of world loads F_i rotated
   into the node frames R_i = exp([w_i]), and its Jacobian df/dq (see
-  ``rodsim.warp_kernels``);
+  ``rodsim.warp_kernels``); without moments among the loads (gravity) their rows are
+  skipped (the force pass ~25% faster);
 - the warped positions x_i = x0_i + R~(w_i) U_i q, velocities R(w_i) U_i q' and the
   rotation vectors w_i themselves.
 
@@ -25,10 +32,12 @@ coefficients a, b, c (``rodsim.rotations``) between its parts:
 ``rodsim.dynamics.WarpingStepper``) with the positions at the converged amplitudes
 computed inside the last force evaluation, so that a step with every node
 reconstructed costs two passes over the modes. Mode data may be float32 (half the
-memory traffic); the arithmetic is float64 except the Jacobian's sums (float32: it only
-shapes the Newton matrix; convergence is judged on the float64 residual). For a
-per-component basis every block holds one component, whose modes are a slice of q, and
-Newton converges component by component.
+memory traffic); the arithmetic is float64 except the Jacobian (float32 factors and sums,
+~30% faster than float64 factors: it only shapes the Newton matrix; convergence is judged
+on the float64 residual). For a per-component basis Newton converges component by
+component, each component's modes a slice of q; where every block holds whole
+components (``BlockedModes.local``: hair) it iterates block by block, the block's mode
+data in the cache, instead of pass by pass over all the blocks.
 """
 
 from __future__ import annotations
