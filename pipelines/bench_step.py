@@ -70,12 +70,15 @@ def best_time(function, *, budget_s: float = 0.4, repeats: int = 25) -> float:
 
 
 def _random_modes(node_count: int, mode_count: int, seed: int = 0):
-    """Random (n, 6, m) modes, rest positions, a gravity-like load, and q with 1 rad."""
+    """Random (n, 6, m) modes, rest positions, a load, and q with 1 rad."""
     rng = np.random.default_rng(seed)
     phi = rng.normal(size=(node_count, 6, mode_count))
     q = rng.normal(size=mode_count)
     q *= 1.0 / np.linalg.norm(phi[:, 3:] @ q, axis=1).max()
-    values = rng.normal(size=(1, node_count, 6))
+    # Loads scaled with 1 / (n m) so that Newton's matrix I - J b0 stays near I at every
+    # size, as a real structure's: with unit loads on every node the synthetic step's Newton
+    # did not converge at 50,000 nodes or 32 modes (timings of a pass do not depend on it).
+    values = rng.normal(size=(1, node_count, 6)) * (1000.0 / (node_count * mode_count))
     rest = rng.normal(size=(node_count, 3))
     return phi, rest, values, q
 
