@@ -45,6 +45,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -214,22 +215,30 @@ def must_show(chain: Row, mujoco: Row) -> str:
             f"(g 9.8), {chain.error_tip:.3g} vs {mujoco.error_tip:.3g} (P L^2/EI = 1)")
 
 
-def in_process(scene: RodScene, *, repeats: int) -> float:
-    """modal_chain's wall s per simulated s on ``scene``'s gravity (median of ``repeats``),
-    stepped by ``pipelines/bench_chain``'s runner in this process."""
+def in_process(scene: RodScene, *, repeats: int) -> tuple[float, float]:
+    """modal_chain's (wall, CPU) s per simulated s on ``scene``'s gravity (medians of
+    ``repeats``) in this process: ``dynamics.simulate`` handing every step's positions to
+    a sink that keeps nothing; wall from its ``wall_time_s``, CPU the thread time of the
+    whole call (its untimed first step and start energy included)."""
     import bench_chain
+
+    from rodsim.dynamics import simulate
 
     graph, basis = bench_chain._paper_rod()
     with tempfile.TemporaryDirectory(prefix="bench_peers_chain_") as folder:
         gravity = ", ".join(f"{value:.17g}" for value in scene.gravity)
         scenario = bench_chain._scenario(Path(folder), f"{{gravity: [{gravity}]}}",
                                          duration=scene.duration)
-    walls = []
+    walls, cpus = [], []
     for _ in range(repeats):
-        result, _, _ = bench_chain._run("modal_chain", scenario, graph, basis,
-                                        keep=lambda index: False)
+        stepper = bench_chain._stepper("modal_chain", scenario, graph, basis)
+        state = stepper.initial_state(np.zeros((graph.node_count, 6)))
+        started = time.thread_time()
+        result = simulate(stepper, state, steps=scenario.time.steps, every=1,
+                          fields=("position",), energy=False)
+        cpus.append((time.thread_time() - started) / scene.duration)
         walls.append(result.wall_time_s / scene.duration)
-    return statistics.median(walls)
+    return statistics.median(walls), statistics.median(cpus)
 
 
 # -- main -------------------------------------------------------------------------------------
@@ -319,10 +328,10 @@ def main(argv: list[str] | None = None) -> int:
     chain = by_peer.get(PAPER_ROWS[1][1])
     if chain and mujoco and not math.isnan(chain.wall):
         print(must_show(chain, mujoco))
-        wall = in_process(scenes["gravity"], repeats=args.repeats)
+        wall, cpu = in_process(scenes["gravity"], repeats=args.repeats)
         print(f"  modal_chain in this process (no command line, positions every step, "
-              f"nothing stored): {wall:.3g} wall s per simulated s, "
-              f"{mujoco.wall / wall:.2f}x MuJoCo's")
+              f"nothing stored): {wall:.3g} wall and {cpu:.3g} CPU s per simulated s, "
+              f"{mujoco.wall / wall:.2f}x and {mujoco.cpu / cpu:.2f}x MuJoCo's")
 
     args.output.parent.mkdir(parents=True, exist_ok=True)
     with atomic_output(args.output) as temporary, open(temporary, "w", newline="") as handle:
