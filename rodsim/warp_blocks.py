@@ -247,16 +247,19 @@ if HAVE_NUMBA:
         for r in range(3):
             for i in range(size):
                 out[r, i] = 0.0
-            for k in range(data.shape[2]):
-                if uniform:
+        if uniform:
+            for r in range(3):
+                for k in range(data.shape[2]):
                     qk = q[lane_mode[block, 0] + k]
                     for i in range(size):
                         out[r, i] += data[block, row + r, k, i] * qk
-                else:
-                    for s in range(LANES):
-                        qk = q[lane_mode[block, s] + k]
-                        for j in range(length):
-                            out[r, s * length + j] += data[block, row + r, k, s * length + j] * qk
+            return
+        for r in range(3):
+            for k in range(data.shape[2]):
+                for s in range(LANES):
+                    qk = q[lane_mode[block, s] + k]
+                    for j in range(length):
+                        out[r, s * length + j] += data[block, row + r, k, s * length + j] * qk
 
     @numba.njit(**_INLINE)
     def _turn(size, w, a, b, v, row, sign):
@@ -295,6 +298,16 @@ if HAVE_NUMBA:
         return first_row, second_row
 
     @numba.njit(**_INLINE)
+    def _load_row(size, g, loads, coefficients, block, j):
+        """g[j] = the world load's row j on the block's slots."""
+        for i in range(size):
+            g[j, i] = 0.0
+        for p in range(loads.shape[1]):
+            cp = coefficients[p]
+            for i in range(size):
+                g[j, i] += cp * loads[block, p, j, i]
+
+    @numba.njit(**_INLINE)
     def _scatter(size, values, node_index, block, on, out):
         """out[node] = values[:, i] (3 rows) for the slots of ``block`` that hold a node, in
         the lanes that are ``on``."""
@@ -315,7 +328,7 @@ if HAVE_NUMBA:
                 np.empty((3, m, size), dtype=np.float32),
                 np.empty((m, 3, size), dtype=np.float32), np.empty((m, size)),
                 np.empty((3, size), dtype=np.float32), np.empty(size, dtype=np.float32),
-                np.empty(size, dtype=np.float32))
+                np.empty(size, dtype=np.float32), np.empty((6, size), dtype=np.float32))
 
     @numba.njit(**_JIT)
     def _block_pass(size, arguments):
@@ -339,7 +352,7 @@ if HAVE_NUMBA:
         (data, node_index, lane_mode, lane_component, loads, torque, coefficients, q, rest,
          force, jacobian, do_force, do_jacobian, positions, do_positions, velocity_q,
          velocities, do_velocities, rotations, do_rotations, active) = arguments
-        w, u, g, t2, a, b, c, on, right, left, partial, w32, b32, c32 = scratch
+        w, u, g, t2, a, b, c, on, right, left, partial, w32, b32, c32, g32 = scratch
         m = data.shape[2]
         load_rows = 6 if torque else 3
         length = size // LANES
@@ -388,24 +401,33 @@ if HAVE_NUMBA:
                 _scatter(size, u, node_index, block, on, velocities)
             if not do_force:
                 continue
-            for j in range(load_rows):
-                for i in range(size):
-                    g[j, i] = 0.0
-                for p in range(loads.shape[1]):
-                    cp = coefficients[p]
-                    for i in range(size):
-                        g[j, i] += cp * loads[block, p, j, i]
+            for j in range(3):
+                _load_row(size, g, loads, coefficients, block, j)
+            if torque:
+                for j in range(3, 6):
+                    _load_row(size, g, loads, coefficients, block, j)
             _turn(size, w, a, b, g, 0, -1.0)  # R^T F_t
             if torque:
                 _turn(size, w, a, b, g, 3, -1.0)  # R^T F_r
             for k in range(m):  # elementwise first, one sum per mode (per lane)
-                for i in range(size):
-                    partial[k, i] = data[block, 0, k, i] * g[0, i]
-                for j in range(1, load_rows):
+                if torque:
                     for i in range(size):
-                        partial[k, i] += data[block, j, k, i] * g[j, i]
+                        partial[k, i] = (data[block, 0, k, i] * g[0, i]
+                                         + data[block, 1, k, i] * g[1, i]
+                                         + data[block, 2, k, i] * g[2, i]
+                                         + data[block, 3, k, i] * g[3, i]
+                                         + data[block, 4, k, i] * g[4, i]
+                                         + data[block, 5, k, i] * g[5, i])
+                else:
+                    for i in range(size):
+                        partial[k, i] = (data[block, 0, k, i] * g[0, i]
+                                         + data[block, 1, k, i] * g[1, i]
+                                         + data[block, 2, k, i] * g[2, i])
                 if uniform:
-                    force[first + k] += _sum(partial, k, 0, size)
+                    total = 0.0
+                    for i in range(size):
+                        total += partial[k, i]
+                    force[first + k] += total
                 else:
                     for s in range(LANES):
                         if on[s]:
@@ -437,23 +459,25 @@ if HAVE_NUMBA:
                     right[1, l, i] = p1 - b32[i] * x1 + c32[i] * (w2 * x0 - w0 * x2)
                     right[2, l, i] = p2 - b32[i] * x2 + c32[i] * (w0 * x1 - w1 * x0)
             # left_k = Phi_t,k x G_t + Phi_r,k x G_r (G_r = 0 without moments).
+            for r in range(load_rows):
+                for i in range(size):
+                    g32[r, i] = g[r, i]
             for k in range(m):
+                for i in range(size):
+                    e0 = np.float32(data[block, 0, k, i])
+                    e1 = np.float32(data[block, 1, k, i])
+                    e2 = np.float32(data[block, 2, k, i])
+                    left[k, 0, i] = e1 * g32[2, i] - e2 * g32[1, i]
+                    left[k, 1, i] = e2 * g32[0, i] - e0 * g32[2, i]
+                    left[k, 2, i] = e0 * g32[1, i] - e1 * g32[0, i]
                 if torque:
                     for i in range(size):
-                        e0, e1, e2 = (data[block, 0, k, i], data[block, 1, k, i],
-                                      data[block, 2, k, i])
-                        h0, h1, h2 = (data[block, 3, k, i], data[block, 4, k, i],
-                                      data[block, 5, k, i])
-                        left[k, 0, i] = e1 * g[2, i] - e2 * g[1, i] + h1 * g[5, i] - h2 * g[4, i]
-                        left[k, 1, i] = e2 * g[0, i] - e0 * g[2, i] + h2 * g[3, i] - h0 * g[5, i]
-                        left[k, 2, i] = e0 * g[1, i] - e1 * g[0, i] + h0 * g[4, i] - h1 * g[3, i]
-                else:
-                    for i in range(size):
-                        e0, e1, e2 = (data[block, 0, k, i], data[block, 1, k, i],
-                                      data[block, 2, k, i])
-                        left[k, 0, i] = e1 * g[2, i] - e2 * g[1, i]
-                        left[k, 1, i] = e2 * g[0, i] - e0 * g[2, i]
-                        left[k, 2, i] = e0 * g[1, i] - e1 * g[0, i]
+                        h0 = np.float32(data[block, 3, k, i])
+                        h1 = np.float32(data[block, 4, k, i])
+                        h2 = np.float32(data[block, 5, k, i])
+                        left[k, 0, i] += h1 * g32[5, i] - h2 * g32[4, i]
+                        left[k, 1, i] += h2 * g32[3, i] - h0 * g32[5, i]
+                        left[k, 2, i] += h0 * g32[4, i] - h1 * g32[3, i]
             if not uniform:  # J[k, l] += sum_i left_k . right_l over each lane's slots
                 for s in range(LANES):
                     if on[s]:
