@@ -174,10 +174,15 @@ def fish_step(graph, basis, folder: Path) -> dict:
     run()
     evaluations = stepper.iteration_count / len(states)
     jacobians = stepper.jacobian_count / len(states)
-    step = best_time(run, repeats=15) / len(states)
+    # Many repeats of each, alternating: on a shared machine the best of a few varied by
+    # 50% from run to run.
     matrix = np.ascontiguousarray(np.asarray(basis.matrix, dtype=np.float64))
     f, q = np.ones(matrix.shape[0]), np.ones(matrix.shape[1])
-    floor = best_time(lambda: (matrix.T @ f, matrix @ q), repeats=15)
+    step = floor = float("inf")
+    for _ in range(4):
+        step = min(step, best_time(run, repeats=10, budget_s=0.2) / len(states))
+        floor = min(floor, best_time(lambda: (matrix.T @ f, matrix @ q), repeats=10,
+                                     budget_s=0.2))
     return {"nodes": graph.node_count, "modes": basis.mode_count, "step": step,
             "floor": floor, "ratio": step / floor, "evaluations_per_step": evaluations,
             "jacobians_per_step": jacobians}
