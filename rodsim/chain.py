@@ -45,9 +45,12 @@ uninterrupted one) and corrected by Broyden's secant updates; updates are shorte
 they would turn a joint far or fail to lower the residual; a step that still does not
 converge is redone as two half steps (down to dt / 2^MAX_SPLIT; measured: needed only by
 the joint-space and 16-mode variants under sudden tip loads, never by the default basis
-on the paper cases). The settled state solves the static equations exactly, so it does not
-depend on dt. ``State.q``, ``q_dot`` and ``q_ddot`` hold the reduced coordinates, their
-rates and the generalized-alpha acceleration, each (mode_count,).
+on the paper cases). Under loads constant in time the steps are computed up to ``BLOCK_STEPS``
+at a time in one compiled call, the same arithmetic as one call per step (what costs is
+then the Newton iterations, not the Python around them). The settled state solves the
+static equations exactly, so it does not depend on dt. ``State.q``, ``q_dot`` and
+``q_ddot`` hold the reduced coordinates, their rates and the generalized-alpha
+acceleration, each (mode_count,).
 
 Refused (``InputError``, with the fix): graphs with loops (closed chains of rods, or a
 rod clamped at two places), parts with no clamped node, ``fix: position`` or
@@ -80,6 +83,7 @@ _RITZ_DROP = 1e-6  # static shapes already in the span of the modes (relative M-
 REFRESH = 0.05  # renew the Newton matrix when an iteration shrinks the residual less
 MAX_TURN = 0.5  # rad: the largest joint turn of one Newton update
 MAX_SPLIT = 4  # a step that does not converge is split in halves down to dt / 2^MAX_SPLIT
+BLOCK_STEPS = 32  # steps computed ahead in one compiled call (constant loads)
 
 
 # -- the tree ---------------------------------------------------------------------------------
@@ -524,6 +528,12 @@ class ChainStepper:
         self._has_follower = forcing.node_values.shape[0] > 0
         self._load_key = self._load_value = None
         self._cache_key = self._cache_value = None
+        # The block of steps computed ahead: (state before, state after, positions after,
+        # residual evaluations, matrices built) per step; the next to hand out; the last
+        # state; the steps simulate still plans (0: unknown) and the next unplanned size.
+        self._block, self._block_index, self._block_last = None, 0, None
+        self._planned, self._block_size = 0, 1
+        self.block_steps = BLOCK_STEPS  # 1: step by step (the reference the tests compare with)
         self.unconverged_steps = 0
         self.iteration_count = 0
         self.refresh = REFRESH
@@ -687,11 +697,42 @@ class ChainStepper:
         return State(time=0.0, q=q, q_dot=rate, q_ddot=-self._per_tree(mass, residual))
 
     # -- stepping -------------------------------------------------------------------------------
+    def plan_steps(self, count: int) -> None:
+        """``simulate`` says that ``count`` steps follow (each from the state the one before
+        returned): no block computed ahead runs past them. Without a plan the blocks grow
+        1, 2, 4, ... ``BLOCK_STEPS`` along a run."""
+        self._planned = max(int(count), 1)
+
     def step(self, state: State) -> State:
         """The state one step later. A step whose Newton iterations do not converge is
         done again as two half steps, and so on down to dt / 2^MAX_SPLIT. The Newton
         matrix (inverted) travels in ``State.solver_matrix``: the step is a function of the
-        state alone, so a resumed run repeats it bit for bit."""
+        state alone, so a resumed run repeats it bit for bit.
+
+        Under loads constant in time the steps are computed ``block_steps`` at a time in
+        one compiled call (``chain_kernels.chain_steps``, the same arithmetic) and handed
+        out while each state passed in is the one handed out before (or the block's
+        start); any other state starts a new block from itself."""
+        planned = self._planned
+        self._planned = max(planned - 1, 0)
+        block = self._block
+        if block is not None:
+            index = self._block_index
+            if index < len(block) and state is block[index][0]:
+                self._block_index = index + 1
+                return self._serve(block[index])
+            for index, entry in enumerate(block):
+                if state is entry[0]:
+                    self._block_index = index + 1
+                    return self._serve(entry)
+            if state is not self._block_last:
+                self._block_size = 1  # not a continuation: start small again
+        self._block = None
+        if self._steady_loads and self.block_steps > 1:
+            return self._start_block(state, planned)
+        return self._single_step(state)
+
+    def _single_step(self, state: State) -> State:
         position0 = self._cache_value if state.q is self._cache_key else None
         q1, v1, a1, position, work, converged, inverse = self._advance(
             state.q, state.q_dot, state.q_ddot, state.solver_matrix, position0, state.time,
@@ -700,6 +741,64 @@ class ChainStepper:
         self._cache_key, self._cache_value = q1, position
         return State(time=state.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
                      work=state.work + work, solver_matrix=inverse)
+
+    def _serve(self, entry) -> State:
+        """Hand out a step of the block: its statistics count now, as one step's would."""
+        _, after, position, used, renewed = entry
+        self.iteration_count += used
+        self.matrix_count += renewed
+        self._cache_key, self._cache_value = after.q, position
+        return after
+
+    def _start_block(self, state: State, planned: int) -> State:
+        """Compute the steps from ``state`` ahead, up to the first that does not converge
+        (dropped: asked for, it starts a block of its own, whose first step that is), and
+        hand out the first. A first step that does not converge is redone as two half
+        steps, as ``_advance`` does."""
+        size = min(planned, self.block_steps) if planned > 0 else self._block_size
+        self._block_size = min(2 * self._block_size, self.block_steps)
+        force, moment, follower = self.loads(state.time + (1.0 - self.alpha_f) * self.dt)
+        modes, width = self.basis.mode_count, self._no_matrix.shape[1]
+        trees, nodes = self.chain.tree_count, self.chain.node_count
+        states = np.empty((size, 3, modes))
+        inverses = np.empty((size, trees, width, width))
+        positions = np.empty((size, nodes, 3))
+        works = np.empty(size)
+        used = np.empty(size, dtype=np.int64)
+        renewed = np.empty(size, dtype=np.int64)
+        converged = np.empty(size, dtype=np.bool_)
+        held = np.empty(size, dtype=np.bool_)
+        inverse = state.solver_matrix
+        position0 = self._cache_value if state.q is self._cache_key else None
+        count = kernels.chain_steps(
+            self._structure, state.q, state.q_dot, state.q_ddot, self.dt, self.settings,
+            self.solver.iterations, force, moment, follower, self._has_follower,
+            self._turning_loads, state.time == 0.0,
+            self._no_matrix if inverse is None else inverse, inverse is not None,
+            self._no_position if position0 is None else position0, position0 is not None,
+            self._work, size, states, inverses, positions, works, used, renewed, converged,
+            held)
+        if not converged[0]:
+            self.iteration_count += int(used[0])
+            self.matrix_count += int(renewed[0])
+            q1, v1, a1, position, work, ok = self._split(
+                state.q, state.q_dot, state.q_ddot, state.time, self.dt, 0)
+            self.unconverged_steps += not ok
+            self._cache_key, self._cache_value = q1, position
+            return State(time=state.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
+                         work=state.work + work, solver_matrix=None)
+        count -= not converged[count - 1]
+        entries = []
+        current = state
+        for i in range(count):
+            q1, v1, a1 = states[i]
+            after = State(time=current.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
+                          work=current.work + float(works[i]),
+                          solver_matrix=inverses[i] if held[i] else None)
+            entries.append((current, after, positions[i], int(used[i]), int(renewed[i])))
+            current = after
+        self._block, self._block_index, self._block_last = entries, 1, current
+        return self._serve(entries[0])
 
     def _advance(self, q, v, a, inverse, position0, time: float, dt: float, depth: int):
         """(q1, v1, a1, positions (N, 3), work J, converged, inverse Newton matrices) after
@@ -728,17 +827,25 @@ class ChainStepper:
         q1, v1, a1 = out
         if converged or depth >= MAX_SPLIT:
             return q1, v1, a1, position, float(work), bool(converged), inverse_out
-        half = 0.5 * dt  # the half steps renew their matrices (jump), and so does the next
+        return (*self._split(q, v, a, time, dt, depth), None)
+
+    def _split(self, q, v, a, time: float, dt: float, depth: int):
+        """(q1, v1, a1, positions, work, converged) of the step done as two half steps;
+        they renew their matrices (jump), and so does the next step."""
+        half = 0.5 * dt
         q1, v1, a1, _, first, ok, _ = self._advance(q, v, a, None, None, time, half, depth + 1)
         q1, v1, a1, position, second, ok2, _ = self._advance(q1, v1, a1, None, None,
                                                              time + half, half, depth + 1)
-        return q1, v1, a1, position, first + second, ok and ok2, None
+        return q1, v1, a1, position, first + second, ok and ok2
 
     # -- what a state looks like ----------------------------------------------------------------
     def positions(self, state: State) -> np.ndarray:
         """(N, 3) node positions, m."""
         if state.q is self._cache_key:
             return self._cache_value
+        for _, after, position, _, _ in self._block or ():
+            if state.q is after.q:
+                return position
         return self.pose(state.q).position
 
     def rotations(self, state: State) -> np.ndarray:

@@ -1119,3 +1119,44 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
         for i in range(3):
             work_done += node_force[n, i] * (position1[n, i] - position[n, i])
     return used, converged, work_done, renewed
+
+
+@_jit
+def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
+                has_follower, turning_loads, jump_first, inverse_in, have_inverse, position0,
+                have_position0, work, count, states, inverses, positions, works, used,
+                renewed, converged, have_inverses):
+    """Up to ``count`` consecutive ``chain_step`` calls under loads held constant, each
+    from the one before (the same arithmetic as the calls one by one: a block costs one
+    dispatch). The first step starts from (q, v, a) with ``inverse_in``/``have_inverse``
+    and ``position0``/``have_position0`` and uses both predictors when ``jump_first``; the
+    later ones carry the inverse matrices (held once the first is built) and positions.
+
+    Writes, for step i: states[i] (3, M) (q1, v1, a1), inverses[i] (T, m_max, m_max),
+    have_inverses[i] (whether a matrix is held after it), positions[i] (N, 3) at q1,
+    works[i] J, used[i] residual evaluations, renewed[i] matrices built, converged[i].
+    Stops after the first step that does not converge; returns the steps written.
+    """
+    for i in range(count):
+        if i == 0:
+            evaluations, ok, done, built = chain_step(
+                structure, q, v, a, dt, settings, iterations, node_force, node_torque,
+                follower, has_follower, turning_loads, jump_first, inverse_in, have_inverse,
+                position0, have_position0, work, states[0], inverses[0], positions[0])
+            held = have_inverse or built > 0
+        else:
+            previous = states[i - 1]
+            evaluations, ok, done, built = chain_step(
+                structure, previous[0], previous[1], previous[2], dt, settings, iterations,
+                node_force, node_torque, follower, has_follower, turning_loads, False,
+                inverses[i - 1], have_inverses[i - 1], positions[i - 1], True, work,
+                states[i], inverses[i], positions[i])
+            held = have_inverses[i - 1] or built > 0
+        used[i] = evaluations
+        converged[i] = ok
+        works[i] = done
+        renewed[i] = built
+        have_inverses[i] = held
+        if not ok:
+            return i + 1
+    return count

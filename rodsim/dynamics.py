@@ -629,6 +629,8 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     _frame(stepper, stepper.step(state), fields, energy)
     stepper.iteration_count = resume_from.iteration_count if resume_from else 0
     stepper.unconverged_steps = resume_from.unconverged_steps if resume_from else 0
+    if plan := getattr(stepper, "plan_steps", None):  # no steps computed ahead past the end
+        plan(steps - first_step + 1)
     bar = progress(steps, progress_description or stepper.method)
     if first_step > 1:
         bar.update(first_step - 1)

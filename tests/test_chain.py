@@ -525,3 +525,85 @@ def test_interrupted_run_resumes_bit_for_bit(tmp_path):
     outcome = run(output, "--resume")
     assert outcome.code == 0 and "resumed at step" in outcome.out, outcome
     assert_same_run(reference, output)
+
+
+def _copied(state):
+    """``state`` as a checkpoint file gives it back: equal values, new arrays."""
+    from dataclasses import replace
+
+    return replace(state, q=state.q.copy(), q_dot=state.q_dot.copy(),
+                   q_ddot=state.q_ddot.copy(),
+                   solver_matrix=None if state.solver_matrix is None
+                   else state.solver_matrix.copy())
+
+
+BLOCK_CASES = {
+    "gravity": "{gravity: [0, -9.8, 0]}",
+    # Two updates a step at most: some steps do not converge and are split in halves.
+    "sudden tip load, split steps": "{point: [{nodes: [31], force: [0, -0.02, 0.004]}]}",
+    "ramped tip load (step by step)": ("{point: [{nodes: [31], force: [0, -0.02, 0], profile: "
+                                       "{smooth_ramp: {duration: 0.5}}}]}"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BLOCK_CASES))
+def test_steps_in_blocks_repeat_the_steps_one_by_one(tmp_path, paper, case):
+    """Steps computed ahead in blocks (``chain_steps``) hand out the states, positions and
+    solver statistics of ``chain_step`` called once per step, bit for bit: stepped by hand
+    (q, q_dot, q_ddot, the Newton matrix, work every step), through ``simulate`` (every
+    frame), and resumed mid-block from a copied checkpoint, by a fresh stepper and by the
+    same one (a state it did not hand out starts a block of its own)."""
+    from rodsim.dynamics import Checkpoint
+
+    graph, basis = paper
+    extra = "solver: {iterations: 2}\n" if "split" in case else ""
+    scenario = _scenario(tmp_path, _scene(BLOCK_CASES[case], duration=2.0, extra=extra))
+    model = build_model(scenario, graph, basis)
+
+    def stepper(block_steps):
+        made = ChainStepper(model)
+        made.block_steps = block_steps
+        return made
+
+    reference, blocked = stepper(1), stepper(32)
+    start = reference.initial_state(initial_velocity(scenario, graph))
+    one, other = start, start
+    for _ in range(45):
+        one, other = reference.step(one), blocked.step(other)
+        for name in ("q", "q_dot", "q_ddot", "solver_matrix"):
+            a, b = getattr(one, name), getattr(other, name)
+            assert (a is None) == (b is None) and (a is None or np.array_equal(a, b)), name
+        assert one.work == other.work and one.time == other.time
+        assert np.array_equal(reference.positions(one), blocked.positions(other))
+    for name in ("iteration_count", "unconverged_steps", "matrix_count"):
+        assert getattr(reference, name) == getattr(blocked, name), name
+    if "split" in case:
+        assert reference.unconverged_steps > 0  # the split path ran
+    steps = scenario.time.steps
+
+    def run(made, resume_from=None, stop_at=None):
+        frames, stops = [], []
+        result = simulate(made, start, steps=steps, every=1, fields=("position",),
+                          sink=frames.append, resume_from=resume_from,
+                          on_checkpoint=stops.append,
+                          stop_requested=(lambda: len(frames) > stop_at) if stop_at else None)
+        return result, frames, stops
+
+    def same(first, second):
+        assert len(first[1]) == len(second[1])
+        for a, b in zip(first[1], second[1], strict=True):
+            assert np.array_equal(a.arrays["position"], b.arrays["position"])
+        assert np.array_equal(first[0].state.q, second[0].state.q)
+        assert first[0].iterations_per_step == second[0].iterations_per_step
+        assert first[0].unconverged_steps == second[0].unconverged_steps
+
+    expected = run(stepper(1))
+    same(expected, run(stepper(32)))
+    stopped = run(blocked := stepper(32), stop_at=23)  # frames 0-23: step 23, mid-block
+    assert stopped[0].interrupted and stopped[2][-1].step == 23
+    mark = stopped[2][-1]
+    for resumer in (stepper(32), blocked):
+        resumed = run(resumer, resume_from=Checkpoint(
+            step=mark.step, state=_copied(mark.state), start_energy=mark.start_energy,
+            unconverged_steps=mark.unconverged_steps, iteration_count=mark.iteration_count))
+        same((expected[0], expected[1][mark.step + 1:]), resumed)
