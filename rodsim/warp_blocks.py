@@ -23,8 +23,8 @@ coefficients a, b, c (``rodsim.rotations``) between its parts:
 
 - the modal force f = sum_i Phi_i^T diag(R_i^T, R_i^T) F_i of world loads F_i rotated
   into the node frames R_i = exp([w_i]), and its Jacobian df/dq (see
-  ``rodsim.warp_kernels``); without moments among the loads (gravity) their rows are
-  skipped (the force pass ~25% faster);
+  ``rodsim.warp_kernels``); without moments among the loads their rows are skipped (the
+  force pass ~25% faster; consistent gravity loads do carry nodal moments);
 - the warped positions x_i = x0_i + R~(w_i) U_i q, velocities R(w_i) U_i q' and the
   rotation vectors w_i themselves.
 
@@ -32,12 +32,12 @@ coefficients a, b, c (``rodsim.rotations``) between its parts:
 ``rodsim.dynamics.WarpingStepper``) with the positions at the converged amplitudes
 computed inside the last force evaluation, so that a step with every node
 reconstructed costs two passes over the modes. Mode data may be float32 (half the
-memory traffic); the arithmetic is float64 except the Jacobian (float32 factors and sums,
-~30% faster than float64 factors: it only shapes the Newton matrix; convergence is judged
-on the float64 residual). For a per-component basis Newton converges component by
-component, each component's modes a slice of q; where every block holds whole
-components (``BlockedModes.local``: hair) it iterates block by block, the block's mode
-data in the cache, instead of pass by pass over all the blocks.
+memory traffic); the arithmetic is float64 except the Jacobian (float32 factors and sums:
+it only shapes the Newton matrix; convergence is judged on the float64 residual). For a
+per-component basis Newton converges component by component, each component's modes a
+slice of q; where every block holds whole components (``BlockedModes.local``: hair) it
+iterates block by block, the block's mode data in the cache, instead of pass by pass over
+all the blocks.
 """
 
 from __future__ import annotations
