@@ -45,12 +45,12 @@ uninterrupted one) and corrected by Broyden's secant updates; updates are shorte
 they would turn a joint far or fail to lower the residual; a step that still does not
 converge is redone as two half steps (down to dt / 2^MAX_SPLIT; measured: needed only by
 the joint-space and 16-mode variants under sudden tip loads, never by the default basis
-on the paper cases). Under loads constant in time the steps are computed up to ``BLOCK_STEPS``
-at a time in one compiled call, the same arithmetic as one call per step (what costs is
-then the Newton iterations, not the Python around them). The settled state solves the
-static equations exactly, so it does not depend on dt. ``State.q``, ``q_dot`` and
-``q_ddot`` hold the reduced coordinates, their rates and the generalized-alpha
-acceleration, each (mode_count,).
+on the paper cases). Under loads constant in time the steps are computed up to
+``BLOCK_STEPS`` (within ``BLOCK_BYTES``) at a time in one compiled call, the same
+arithmetic as one call per step (what costs is then the Newton iterations, not the Python
+around them). The settled state solves the static equations exactly, so it does not
+depend on dt. ``State.q``, ``q_dot`` and ``q_ddot`` hold the reduced coordinates, their
+rates and the generalized-alpha acceleration, each (mode_count,).
 
 Refused (``InputError``, with the fix): graphs with loops (closed chains of rods, or a
 rod clamped at two places), parts with no clamped node, ``fix: position`` or
@@ -84,6 +84,7 @@ REFRESH = 0.05  # renew the Newton matrix when an iteration shrinks the residual
 MAX_TURN = 0.5  # rad: the largest joint turn of one Newton update
 MAX_SPLIT = 4  # a step that does not converge is split in halves down to dt / 2^MAX_SPLIT
 BLOCK_STEPS = 32  # steps computed ahead in one compiled call (constant loads)
+BLOCK_BYTES = 16 * 2**20  # and no more than fit in this (states, matrices, positions)
 
 
 # -- the tree ---------------------------------------------------------------------------------
@@ -755,11 +756,13 @@ class ChainStepper:
         (dropped: asked for, it starts a block of its own, whose first step that is), and
         hand out the first. A first step that does not converge is redone as two half
         steps, as ``_advance`` does."""
-        size = min(planned, self.block_steps) if planned > 0 else self._block_size
-        self._block_size = min(2 * self._block_size, self.block_steps)
-        force, moment, follower = self.loads(state.time + (1.0 - self.alpha_f) * self.dt)
         modes, width = self.basis.mode_count, self._no_matrix.shape[1]
         trees, nodes = self.chain.tree_count, self.chain.node_count
+        most = max(1, min(self.block_steps, BLOCK_BYTES // (
+            8 * (3 * modes + trees * width * width + 3 * nodes + 4))))
+        size = min(planned, most) if planned > 0 else min(self._block_size, most)
+        self._block_size = min(2 * self._block_size, most)
+        force, moment, follower = self.loads(state.time + (1.0 - self.alpha_f) * self.dt)
         states = np.empty((size, 3, modes))
         inverses = np.empty((size, trees, width, width))
         positions = np.empty((size, nodes, 3))
