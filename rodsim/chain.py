@@ -534,6 +534,7 @@ class ChainStepper:
         # state; the steps simulate still plans (0: unknown) and the next unplanned size.
         self._block, self._block_index, self._block_last = None, 0, None
         self._planned, self._block_size = 0, 1
+        self._kinetic = None
         self.block_steps = BLOCK_STEPS  # 1: step by step (the reference the tests compare with)
         self.unconverged_steps = 0
         self.iteration_count = 0
@@ -867,10 +868,23 @@ class ChainStepper:
 
     def kinetic_energy(self, state: State) -> float:
         """1/2 q'^T M(q) q' (J): the links' motion and their sections' rotation."""
-        pose = self.pose(state.q, state.q_dot)
-        node_m, frame_m = self._apply_mass(pose.node_velocity, pose.frame_velocity)
-        return 0.5 * float(np.sum(node_m * pose.node_velocity)
-                           + np.sum(frame_m * pose.frame_velocity))
+        chain, basis = self.chain, self.basis
+        if self._kinetic is None:  # scratch for the one compiled call (the check's cost)
+            edges, nodes = chain.edge_count, chain.node_count
+            self._kinetic = (np.empty((nodes, 3)), np.empty((edges, 3, 3)),
+                             np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
+                             np.empty((edges, 3)), np.empty((edges, 5)), np.empty((nodes, 3)),
+                             np.empty((edges, 2, 3)), np.empty((nodes, 3)),
+                             np.empty((edges, 2, 3)), np.empty((nodes, 3)),
+                             np.empty((edges, 2, 3)))
+        out = self._kinetic
+        kernels.kinetic_parts(chain.parent, chain.start, chain.end, chain.length,
+                              chain.relative, basis.theta, chain.tree_edges, basis.tree_modes,
+                              chain.rest_position, chain.edge_mass, chain.section_inertia,
+                              np.ascontiguousarray(state.q, dtype=np.float64),
+                              np.ascontiguousarray(state.q_dot, dtype=np.float64), *out)
+        node_velocity, frame_velocity, node_m, frame_m = out[6], out[7], out[10], out[11]
+        return 0.5 * float(np.sum(node_m * node_velocity) + np.sum(frame_m * frame_velocity))
 
     def strain_energy(self, state: State) -> float:
         """1/2 q^T Lambda q (J), the joints' elastic energy."""

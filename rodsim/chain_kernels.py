@@ -1160,3 +1160,20 @@ def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_t
         if not ok:
             return i + 1
     return count
+
+
+@_jit
+def kinetic_parts(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes,
+                  rest_position, edge_mass, section_inertia, q, rate, position, frame, base,
+                  joint, rotation, coefficient, node_velocity, frame_velocity, node_acc,
+                  frame_acc, node_momentum, frame_momentum):
+    """``pose`` at q, ``motion`` at the rates ``rate`` and ``consistent_mass`` of the
+    velocities in one call: node_velocity (N, 3), frame_velocity (E, 2, 3) and their
+    momenta node_momentum, frame_momentum (the kinetic energy is half their products)."""
+    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
+         rest_position, position, frame, base, joint, rotation, coefficient)
+    motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, base, joint,
+           rotation, coefficient, rate, np.zeros_like(rate), node_velocity, frame_velocity,
+           node_acc, frame_acc)
+    consistent_mass(start, end, edge_mass, section_inertia, node_velocity, frame_velocity,
+                    node_momentum, frame_momentum)
