@@ -73,22 +73,21 @@ def _horner(coefficients, t2):
 
 
 @_jit
-def coefficients(t2, out):
-    """out[0:5] = (a, b, c, beta, gamma) of the module docstring at t^2 = ``t2``."""
+def _coefficients(t2):
+    """(a, b, c, beta, gamma) of the module docstring at t^2 = ``t2`` as a 5-tuple."""
     if t2 < _SERIES_T2:
-        out[0] = _horner(_SA, t2)
-        out[1] = _horner(_SB, t2)
-        out[2] = _horner(_SC, t2)
-        out[3] = _horner(_SBETA, t2)
-        out[4] = _horner(_SGAMMA, t2)
-        return
+        return (_horner(_SA, t2), _horner(_SB, t2), _horner(_SC, t2), _horner(_SBETA, t2),
+                _horner(_SGAMMA, t2))
     t = math.sqrt(t2)
     s, co = math.sin(t), math.cos(t)
-    out[0] = s / t
-    out[1] = (1.0 - co) / t2
-    out[2] = (t - s) / (t2 * t)
-    out[3] = (t * s - 2.0 * (1.0 - co)) / (t2 * t2)
-    out[4] = (t * (1.0 - co) - 3.0 * (t - s)) / (t2 * t2 * t)
+    return (s / t, (1.0 - co) / t2, (t - s) / (t2 * t), (t * s - 2.0 * (1.0 - co)) / (t2 * t2),
+            (t * (1.0 - co) - 3.0 * (t - s)) / (t2 * t2 * t))
+
+
+@_jit
+def coefficients(t2, out):
+    """out[0:5] = (a, b, c, beta, gamma) of the module docstring at t^2 = ``t2``."""
+    out[0], out[1], out[2], out[3], out[4] = _coefficients(t2)
 
 
 @_jit
@@ -213,8 +212,9 @@ def pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_mod
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
             tx, ty, tz = _joint(theta_modes, e, k0, m, q)
             rotation[e, 0], rotation[e, 1], rotation[e, 2] = tx, ty, tz
-            co = coefficient[e]
-            coefficients(tx * tx + ty * ty + tz * tz, co)
+            co = _coefficients(tx * tx + ty * ty + tz * tz)
+            for i in range(5):
+                coefficient[e, i] = co[i]
             p = parent[e]
             base = _load(relative, e)
             if p >= 0:
@@ -249,9 +249,9 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
         for e in range(tree_edges[tree], tree_edges[tree + 1]):
             rx, ry, rz = _joint(theta_modes, e, k0, m, rate)
             ax, ay, az = _joint(theta_modes, e, k0, m, direction)
-            co = coefficient[e]
-            tx, ty, tz = _djl(rotation[e, 0], rotation[e, 1], rotation[e, 2], co[1], co[2],
-                              co[3], co[4], rx, ry, rz, rx, ry, rz)
+            tx, ty, tz = _djl(rotation[e, 0], rotation[e, 1], rotation[e, 2], coefficient[e, 1],
+                              coefficient[e, 2], coefficient[e, 3], coefficient[e, 4], rx, ry,
+                              rz, rx, ry, rz)
             a_, b_ = _load(joint_map, e), _load(joint_base, e)
             wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
             wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
@@ -290,6 +290,121 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
                     frame_acceleration[e, point - 1, 0] = gx + uux
                     frame_acceleration[e, point - 1, 1] = gy + uuy
                     frame_acceleration[e, point - 1, 2] = gz + uuz
+
+
+@_jit
+def positions(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
+              rest_position, position, frame):
+    """``pose``'s position (N, 3) and frame (E, 3, 3) alone (the same arithmetic)."""
+    position[:] = rest_position
+    for tree in range(tree_edges.size - 1):
+        k0 = tree_modes[tree]
+        m = tree_modes[tree + 1] - k0
+        for e in range(tree_edges[tree], tree_edges[tree + 1]):
+            tx, ty, tz = _joint(theta_modes, e, k0, m, q)
+            t2 = tx * tx + ty * ty + tz * tz
+            if t2 < _SERIES_T2:
+                first, second = _horner(_SA, t2), _horner(_SB, t2)
+            else:
+                t = math.sqrt(t2)
+                first, second = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+            p = parent[e]
+            base = _load(relative, e)
+            if p >= 0:
+                base = _product(_load(frame, p), base)
+            turn = _product(base, _quadratic(tx, ty, tz, first, second))
+            _store(frame, e, turn)
+            s, t = start[e], end[e]
+            position[t, 0] = position[s, 0] + length[e] * turn[0]
+            position[t, 1] = position[s, 1] + length[e] * turn[3]
+            position[t, 2] = position[s, 2] + length[e] * turn[6]
+
+
+@_jit
+def _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes,
+                 q, rate, direction, rest_position, position, frame, joint_base, joint_map,
+                 rotation, coefficient, node_velocity, frame_velocity, node_acceleration,
+                 frame_acceleration, omega, alpha):
+    """``pose`` at q, then ``motion`` at (rate, direction), in one pass down the trees (the
+    same arithmetic: the link's frames stay in registers); omega, alpha (E, 3): scratch."""
+    position[:] = rest_position
+    node_velocity[:] = 0.0
+    node_acceleration[:] = 0.0
+    for tree in range(tree_edges.size - 1):
+        k0 = tree_modes[tree]
+        m = tree_modes[tree + 1] - k0
+        for e in range(tree_edges[tree], tree_edges[tree + 1]):
+            tx = ty = tz = rx = ry = rz = ax = ay = az = 0.0
+            for k in range(m):  # the three sums of ``_joint`` in one sweep of Theta_e
+                c0, c1, c2 = theta_modes[e, 0, k], theta_modes[e, 1, k], theta_modes[e, 2, k]
+                value = q[k0 + k]
+                tx += c0 * value
+                ty += c1 * value
+                tz += c2 * value
+                value = rate[k0 + k]
+                rx += c0 * value
+                ry += c1 * value
+                rz += c2 * value
+                value = direction[k0 + k]
+                ax += c0 * value
+                ay += c1 * value
+                az += c2 * value
+            rotation[e, 0], rotation[e, 1], rotation[e, 2] = tx, ty, tz
+            co = _coefficients(tx * tx + ty * ty + tz * tz)
+            for i in range(5):
+                coefficient[e, i] = co[i]
+            p = parent[e]
+            b_ = _load(relative, e)
+            if p >= 0:
+                b_ = _product(_load(frame, p), b_)
+            _store(joint_base, e, b_)
+            turn = _product(b_, _quadratic(tx, ty, tz, co[0], co[1]))
+            _store(frame, e, turn)
+            a_ = _product(b_, _quadratic(tx, ty, tz, co[1], co[2]))
+            _store(joint_map, e, a_)
+            s, t = start[e], end[e]
+            le = length[e]
+            position[t, 0] = position[s, 0] + le * turn[0]
+            position[t, 1] = position[s, 1] + le * turn[3]
+            position[t, 2] = position[s, 2] + le * turn[6]
+            # ``motion``
+            hx, hy, hz = _djl(tx, ty, tz, co[1], co[2], co[3], co[4], rx, ry, rz, rx, ry, rz)
+            wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
+            wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
+            wz = a_[6] * rx + a_[7] * ry + a_[8] * rz
+            bx = b_[0] * hx + b_[1] * hy + b_[2] * hz + a_[0] * ax + a_[1] * ay + a_[2] * az
+            by = b_[3] * hx + b_[4] * hy + b_[5] * hz + a_[3] * ax + a_[4] * ay + a_[5] * az
+            bz = b_[6] * hx + b_[7] * hy + b_[8] * hz + a_[6] * ax + a_[7] * ay + a_[8] * az
+            if p >= 0:
+                cx, cy, cz = _cross3(omega[p, 0], omega[p, 1], omega[p, 2], wx, wy, wz)
+                ox, oy, oz = omega[p, 0] + wx, omega[p, 1] + wy, omega[p, 2] + wz
+                lx, ly, lz = alpha[p, 0] + cx + bx, alpha[p, 1] + cy + by, alpha[p, 2] + cz + bz
+            else:
+                ox, oy, oz, lx, ly, lz = wx, wy, wz, bx, by, bz
+            omega[e, 0], omega[e, 1], omega[e, 2] = ox, oy, oz
+            alpha[e, 0], alpha[e, 1], alpha[e, 2] = lx, ly, lz
+            # the link's end (its arm), then its y and z axes
+            dx, dy, dz = le * turn[0], le * turn[3], le * turn[6]
+            ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
+            uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
+            gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+            node_velocity[t, 0] = node_velocity[s, 0] + ux
+            node_velocity[t, 1] = node_velocity[s, 1] + uy
+            node_velocity[t, 2] = node_velocity[s, 2] + uz
+            node_acceleration[t, 0] = node_acceleration[s, 0] + gx + uux
+            node_acceleration[t, 1] = node_acceleration[s, 1] + gy + uuy
+            node_acceleration[t, 2] = node_acceleration[s, 2] + gz + uuz
+            for axis in range(2):
+                dx, dy, dz = turn[axis + 1], turn[axis + 4], turn[axis + 7]
+                ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
+                uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
+                gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+                frame_velocity[e, axis, 0] = ux
+                frame_velocity[e, axis, 1] = uy
+                frame_velocity[e, axis, 2] = uz
+                frame_acceleration[e, axis, 0] = gx + uux
+                frame_acceleration[e, axis, 1] = gy + uuy
+                frame_acceleration[e, axis, 2] = gz + uuz
 
 
 @_jit
@@ -821,7 +936,7 @@ SETTINGS = ("alpha_m", "alpha_f", "beta", "gamma", "mass_damping", "stiffness_da
 @_jit
 def work_size(node_count, edge_count, mode_count):
     """Length of ``chain_step``'s float64 work array (carved by ``_workspace``)."""
-    return 7 * mode_count + 21 * node_count + 68 * edge_count
+    return 7 * mode_count + 21 * node_count + 74 * edge_count
 
 
 @_jit
@@ -862,6 +977,8 @@ def _workspace(work, node_count, edge_count, mode_count):
     frame_velocity, o = _take(work, o, e6)
     frame_acc, o = _take(work, o, e6)
     frame_load, o = _take(work, o, e6)
+    omega, o = _take(work, o, e3)
+    alpha, o = _take(work, o, e3)
     n, e = node_count, edge_count
     arrays = (qb, vb, direction, position.reshape((n, 3)), frame.reshape((e, 3, 3)),
               base.reshape((e, 3, 3)), joint.reshape((e, 3, 3)), rotation.reshape((e, 3)),
@@ -870,7 +987,8 @@ def _workspace(work, node_count, edge_count, mode_count):
               frame_acc.reshape((e, 2, 3)), node_load.reshape((n, 3)),
               frame_load.reshape((e, 2, 3)), force.reshape((n, 3)), torque.reshape((n, 3)),
               moment.reshape((n, 3)), subtree_force.reshape((e, 3)),
-              subtree_moment.reshape((e, 3)), residual, part)
+              subtree_moment.reshape((e, 3)), residual, part, omega.reshape((e, 3)),
+              alpha.reshape((e, 3)))
     return arrays, update, accepted, frame1.reshape((e, 3, 3))
 
 
@@ -885,7 +1003,7 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
      tree_modes, eigenvalue, edge_mass, section_inertia, rest_position) = structure
     (qb, vb, direction, position, frame, base, joint, rotation, coefficient, node_velocity,
      frame_velocity, node_acc, frame_acc, node_load, frame_load, force, torque, moment,
-     subtree_force, subtree_moment, residual, part) = arrays
+     subtree_force, subtree_moment, residual, part, omega, alpha) = arrays
     alpha_m, alpha_f, beta, gamma = settings[0], settings[1], settings[2], settings[3]
     mass_damping, stiffness_damping = settings[4], settings[5]
     mode_count = q.size
@@ -896,8 +1014,9 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
         qb[k] = (1.0 - alpha_f) * q1k + alpha_f * q[k]
         vb[k] = (1.0 - alpha_f) * v1k + alpha_f * v[k]
         direction[k] = (1.0 - alpha_m) * a1[k] + alpha_m * a[k] + mass_damping * vb[k]
-    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
-         rest_position, position, frame, base, joint, rotation, coefficient)
+    _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
+                 vb, direction, rest_position, position, frame, base, joint, rotation,
+                 coefficient, node_velocity, frame_velocity, node_acc, frame_acc, omega, alpha)
     applied = node_force  # and ``moment`` holds -node_torque (``chain_step``)
     if has_follower:
         world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, True,
@@ -906,9 +1025,6 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
         for n in range(node_count):
             for i in range(3):
                 moment[n, i] = -torque[n, i]
-    motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, base,
-           joint, rotation, coefficient, vb, direction, node_velocity, frame_velocity,
-           node_acc, frame_acc)
     consistent_mass(start, end, edge_mass, section_inertia, node_acc, frame_acc, node_load,
                     frame_load)
     if with_scale:  # the inertial part; the load part is the rest of the pass below
@@ -1111,10 +1227,10 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     if have_position0:
         position[:] = position0
     else:
-        pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
-             rest_position, position, frame, base, joint, rotation, coefficient)
-    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q1,
-         rest_position, position1, frame1, base, joint, rotation, coefficient)
+        positions(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
+                  rest_position, position, frame)
+    positions(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q1,
+              rest_position, position1, frame1)
     for n in range(node_count):
         for i in range(3):
             work_done += node_force[n, i] * (position1[n, i] - position[n, i])

@@ -191,6 +191,39 @@ def test_jacobian_generalized_force_and_geometric_stiffness(bent):
     assert np.abs(numeric - numeric.T).max() > 1e-3 * np.abs(numeric).max()  # dead moments
 
 
+def test_fused_passes_repeat_pose_and_motion_bit_for_bit(bent):
+    """The step's fused pass (``_pose_motion``) and positions-only pass (``positions``)
+    are the same arithmetic as ``pose`` then ``motion``: equal bit for bit, at joint
+    turns past and below the series angle."""
+    chain, theta, tree_modes, q, _ = bent
+    rng = np.random.default_rng(1)  # not the fixture's: the tests after it draw from that
+    v, u = rng.normal(size=q.size), rng.normal(size=q.size)
+    edges, nodes = chain.edge_count, chain.node_count
+    for at in (q, 1e-3 * q):
+        pose = _pose(chain, theta, tree_modes, at)
+        moving = (np.empty((nodes, 3)), np.empty((edges, 2, 3)), np.empty((nodes, 3)),
+                  np.empty((edges, 2, 3)))
+        kernels.motion(chain.parent, chain.start, chain.end, chain.length, theta,
+                       chain.tree_edges, tree_modes, *pose[1:], v, u, *moving)
+        fused = (np.empty((nodes, 3)), np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
+                 np.empty((edges, 3, 3)), np.empty((edges, 3)), np.empty((edges, 5)),
+                 np.empty((nodes, 3)), np.empty((edges, 2, 3)), np.empty((nodes, 3)),
+                 np.empty((edges, 2, 3)))
+        kernels._pose_motion(chain.parent, chain.start, chain.end, chain.length,
+                             chain.relative, theta, chain.tree_edges, tree_modes, at, v, u,
+                             chain.rest_position, *fused, np.empty((edges, 3)),
+                             np.empty((edges, 3)))
+        for expected, got in zip((*pose, *moving), fused, strict=True):
+            np.testing.assert_array_equal(got, expected)
+        alone = np.empty((nodes, 3)), np.empty((edges, 3, 3))
+        kernels.positions(chain.parent, chain.start, chain.end, chain.length, chain.relative,
+                          theta, chain.tree_edges, tree_modes, at, chain.rest_position, *alone)
+        np.testing.assert_array_equal(alone[0], pose[0])
+        np.testing.assert_array_equal(alone[1], pose[1])
+    angles = np.linalg.norm(np.einsum("eik,k->ei", theta, q), axis=1)
+    assert angles.max() > 0.5 > 1e-3 * angles.max()  # both branches of the coefficients
+
+
 def test_motion_and_the_derivatives_of_its_bias(bent):
     """Point accelerations J u + (dJ/dt) v against second differences of the positions
     along q(t) = q + v t + u t^2 / 2; d(bias)/dv against differences of the bias; at q = 0
