@@ -794,12 +794,15 @@ class ChainStepper:
         count -= not converged[count - 1]
         entries = []
         current = state
+        # Python scalars at once (the same values; numpy scalar indexing costs per step).
+        works, used, renewed, held = (works.tolist(), used.tolist(), renewed.tolist(),
+                                      held.tolist())
         for i in range(count):
             q1, v1, a1 = states[i]
             after = State(time=current.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
-                          work=current.work + float(works[i]),
+                          work=current.work + works[i],
                           solver_matrix=inverses[i] if held[i] else None)
-            entries.append((current, after, positions[i], int(used[i]), int(renewed[i])))
+            entries.append((current, after, positions[i], used[i], renewed[i]))
             current = after
         self._block, self._block_index, self._block_last = entries, 1, current
         return self._serve(entries[0])

@@ -322,11 +322,13 @@ def positions(parent, start, end, length, relative, theta_modes, tree_edges, tre
 
 @_jit
 def _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes,
-                 q, rate, direction, rest_position, position, frame, joint_base, joint_map,
-                 rotation, coefficient, node_velocity, frame_velocity, node_acceleration,
-                 frame_acceleration, omega, alpha):
-    """``pose`` at q, then ``motion`` at (rate, direction), in one pass down the trees (the
-    same arithmetic: the link's frames stay in registers); omega, alpha (E, 3): scratch."""
+                 q, rate, direction, rest_position, position, frame, joint_map,
+                 node_velocity, frame_velocity, node_acceleration, frame_acceleration, omega,
+                 alpha):
+    """``pose`` at q (position, frame, joint_map only: the rest is for the Newton matrix,
+    whose rare builds pose again), then ``motion`` at (rate, direction), in one pass down
+    the trees (the same arithmetic: the link's frames stay in registers); omega, alpha
+    (E, 3): scratch."""
     position[:] = rest_position
     node_velocity[:] = 0.0
     node_acceleration[:] = 0.0
@@ -349,15 +351,11 @@ def _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, 
                 ax += c0 * value
                 ay += c1 * value
                 az += c2 * value
-            rotation[e, 0], rotation[e, 1], rotation[e, 2] = tx, ty, tz
             co = _coefficients(tx * tx + ty * ty + tz * tz)
-            for i in range(5):
-                coefficient[e, i] = co[i]
             p = parent[e]
             b_ = _load(relative, e)
             if p >= 0:
                 b_ = _product(_load(frame, p), b_)
-            _store(joint_base, e, b_)
             turn = _product(b_, _quadratic(tx, ty, tz, co[0], co[1]))
             _store(frame, e, turn)
             a_ = _product(b_, _quadratic(tx, ty, tz, co[1], co[2]))
@@ -936,7 +934,7 @@ SETTINGS = ("alpha_m", "alpha_f", "beta", "gamma", "mass_damping", "stiffness_da
 @_jit
 def work_size(node_count, edge_count, mode_count):
     """Length of ``chain_step``'s float64 work array (carved by ``_workspace``)."""
-    return 7 * mode_count + 21 * node_count + 74 * edge_count
+    return 12 * mode_count + 21 * node_count + 74 * edge_count
 
 
 @_jit
@@ -947,7 +945,9 @@ def _take(work, offset, size):
 @_jit
 def _workspace(work, node_count, edge_count, mode_count):
     """The work arrays of a step as views of ``work`` (``work_size`` long): (the tuple
-    ``_residual`` fills, update (M,), accepted (M,), frame1 (E, 3, 3))."""
+    ``_residual`` fills, update (M,), accepted (M,), frame1 (E, 3, 3), the (M,) scratch
+    of the Broyden updates: last residual, change of a1, change of the residual, two
+    products)."""
     n3, e3, e6, e9 = 3 * node_count, 3 * edge_count, 6 * edge_count, 9 * edge_count
     if work.size < work_size(node_count, edge_count, mode_count):
         raise ValueError("chain_step: work array too short")
@@ -959,6 +959,11 @@ def _workspace(work, node_count, edge_count, mode_count):
     part, o = _take(work, o, mode_count)
     update, o = _take(work, o, mode_count)
     accepted, o = _take(work, o, mode_count)
+    last, o = _take(work, o, mode_count)
+    change, o = _take(work, o, mode_count)
+    residual_change, o = _take(work, o, mode_count)
+    hy, o = _take(work, o, mode_count)
+    sh, o = _take(work, o, mode_count)
     position, o = _take(work, o, n3)
     node_velocity, o = _take(work, o, n3)
     node_acc, o = _take(work, o, n3)
@@ -989,7 +994,8 @@ def _workspace(work, node_count, edge_count, mode_count):
               moment.reshape((n, 3)), subtree_force.reshape((e, 3)),
               subtree_moment.reshape((e, 3)), residual, part, omega.reshape((e, 3)),
               alpha.reshape((e, 3)))
-    return arrays, update, accepted, frame1.reshape((e, 3, 3))
+    return (arrays, update, accepted, frame1.reshape((e, 3, 3)),
+            (last, change, residual_change, hy, sh))
 
 
 @_jit
@@ -1015,8 +1021,8 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
         vb[k] = (1.0 - alpha_f) * v1k + alpha_f * v[k]
         direction[k] = (1.0 - alpha_m) * a1[k] + alpha_m * a[k] + mass_damping * vb[k]
     _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
-                 vb, direction, rest_position, position, frame, base, joint, rotation,
-                 coefficient, node_velocity, frame_velocity, node_acc, frame_acc, omega, alpha)
+                 vb, direction, rest_position, position, frame, joint, node_velocity,
+                 frame_velocity, node_acc, frame_acc, omega, alpha)
     applied = node_force  # and ``moment`` holds -node_torque (``chain_step``)
     if has_follower:
         world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, True,
@@ -1049,8 +1055,12 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
 @_jit
 def _renew(structure, dt, settings, arrays, inverse):
     """inverse (T, m_max, m_max) = each tree's inverse Newton matrix (``_newton_matrix``)
-    at the alpha point ``_residual`` left in ``arrays``; zero outside the tree's m_t."""
+    at the alpha point ``_residual`` left in ``arrays`` (posed again here for the joint
+    bases, angles and coefficients, which ``_residual`` does not keep); zero outside the
+    tree's m_t."""
     tree_edges, tree_modes = structure[8], structure[9]
+    pose(*structure[:3], structure[4], structure[5], structure[7], tree_edges, tree_modes,
+         arrays[0], structure[13], *arrays[3:9])
     alpha_m, alpha_f, beta, gamma = settings[0], settings[1], settings[2], settings[3]
     matrix = np.zeros(inverse.shape)
     _newton_matrix(*structure[:5], structure[7], tree_edges, tree_modes, *structure[10:13],
@@ -1064,15 +1074,15 @@ def _renew(structure, dt, settings, arrays, inverse):
 
 
 @_jit
-def _broyden(tree_modes, inverse, change, residual_change):
+def _broyden(tree_modes, inverse, change, residual_change, hy, sh):
     """Broyden's (good) rank-one update of each tree's inverse matrix for the secant pair
-    (change of a1, change of the residual)."""
+    (change of a1, change of the residual); hy, sh (>= m_max,): scratch."""
     for tree in range(tree_modes.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
         h = inverse[tree]
-        hy = np.zeros(m)
-        sh = np.zeros(m)
+        hy[:m] = 0.0
+        sh[:m] = 0.0
         for k in range(m):
             for l2 in range(m):
                 hy[k] += h[k, l2] * residual_change[k0 + l2]
@@ -1125,7 +1135,9 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     edge_count = parent.size
     tree_count = tree_edges.size - 1
     mode_count = q.size
-    arrays, update, accepted, frame1 = _workspace(work, node_count, edge_count, mode_count)
+    arrays, update, accepted, frame1, secant = _workspace(work, node_count, edge_count,
+                                                          mode_count)
+    last, change, residual_change, hy, sh = secant
     qb, position, frame, base, joint = arrays[0], arrays[3], arrays[4], arrays[5], arrays[6]
     rotation, coefficient, force, torque = arrays[7], arrays[8], arrays[15], arrays[16]
     subtree_force, subtree_moment, residual, part = arrays[18], arrays[19], arrays[20], arrays[21]
@@ -1189,7 +1201,7 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
         turn = math.sqrt(turn) * beta * dt * dt
         step = max_turn / turn if turn > max_turn else 1.0
         accepted[:] = a1
-        last = residual.copy()
+        last[:] = residual
         for _halving in range(5):
             for k in range(mode_count):
                 a1[k] = accepted[k] - step * update[k]
@@ -1201,7 +1213,10 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
             step *= 0.5
             fresh = True  # a failed step: the matrix is off, renew it at the next iterate
         if not fresh:  # the secant of the accepted update corrects the matrix
-            _broyden(tree_modes, inverse, a1 - accepted, residual - last)
+            for k in range(mode_count):
+                change[k] = a1[k] - accepted[k]
+                residual_change[k] = residual[k] - last[k]
+            _broyden(tree_modes, inverse, change, residual_change, hy, sh)
         converged = not size > tolerance * scale
     alpha_f, gamma = settings[1], settings[3]
     for k in range(mode_count):

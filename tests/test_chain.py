@@ -206,14 +206,14 @@ def test_fused_passes_repeat_pose_and_motion_bit_for_bit(bent):
         kernels.motion(chain.parent, chain.start, chain.end, chain.length, theta,
                        chain.tree_edges, tree_modes, *pose[1:], v, u, *moving)
         fused = (np.empty((nodes, 3)), np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
-                 np.empty((edges, 3, 3)), np.empty((edges, 3)), np.empty((edges, 5)),
                  np.empty((nodes, 3)), np.empty((edges, 2, 3)), np.empty((nodes, 3)),
                  np.empty((edges, 2, 3)))
         kernels._pose_motion(chain.parent, chain.start, chain.end, chain.length,
                              chain.relative, theta, chain.tree_edges, tree_modes, at, v, u,
                              chain.rest_position, *fused, np.empty((edges, 3)),
                              np.empty((edges, 3)))
-        for expected, got in zip((*pose, *moving), fused, strict=True):
+        kept = (pose[0], pose[1], pose[3])  # position, frame, joint map
+        for expected, got in zip((*kept, *moving), fused, strict=True):
             np.testing.assert_array_equal(got, expected)
         alone = np.empty((nodes, 3)), np.empty((edges, 3, 3))
         kernels.positions(chain.parent, chain.start, chain.end, chain.length, chain.relative,
