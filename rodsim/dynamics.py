@@ -625,8 +625,10 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
         start_energy = stepper.kinetic_energy(state) + stepper.strain_energy(state)
     sink_time = 0.0
     frame_count = 0
-    # Load or compile the numba kernels before the clock starts (the first call of each).
+    # Load or compile the numba kernels before the clock starts (the first call of each):
+    # a step's frame, and the start's, which no step reconstructed (a kernel of its own).
     _frame(stepper, stepper.step(state), fields, energy)
+    _frame(stepper, state, fields, energy)
     stepper.iteration_count = resume_from.iteration_count if resume_from else 0
     stepper.unconverged_steps = resume_from.unconverged_steps if resume_from else 0
     if plan := getattr(stepper, "plan_steps", None):  # no steps computed ahead past the end
