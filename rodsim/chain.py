@@ -794,13 +794,15 @@ class ChainStepper:
         count -= not converged[count - 1]
         entries = []
         current = state
-        # Python scalars at once (the same values; numpy scalar indexing costs per step).
+        # Python scalars and row views at once (the same values and memory; indexing
+        # numpy arrays one step at a time costs more than the step's Python).
         works, used, renewed, held = (works.tolist(), used.tolist(), renewed.tolist(),
                                       held.tolist())
+        qs, vs, accelerations = list(states[:, 0]), list(states[:, 1]), list(states[:, 2])
+        inverses, positions = list(inverses), list(positions)
         for i in range(count):
-            q1, v1, a1 = states[i]
-            after = State(time=current.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
-                          work=current.work + works[i],
+            after = State(time=current.time + self.dt, q=qs[i], q_dot=vs[i],
+                          q_ddot=accelerations[i], work=current.work + works[i],
                           solver_matrix=inverses[i] if held[i] else None)
             entries.append((current, after, positions[i], used[i], renewed[i]))
             current = after
