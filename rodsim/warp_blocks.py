@@ -678,10 +678,9 @@ if HAVE_NUMBA:
         jacobians = 0
         converged = True
         if not implicit or not use_guess:
-            _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
-                                coefficients, q, rest, value, jacobian, True, False, empty,
-                                False, q, empty, False, empty, False, active), 0,
-                         data.shape[0], scratch)
+            _block_pass(size, (data, node_index, lane_mode, lane_component, loads, torque,
+                               coefficients, q, rest, value, jacobian, True, False, empty,
+                               False, q, empty, False, empty, False, active))
             evaluations += 1
             for k in range(count):
                 force[k] = value[k] + fixed[k]
@@ -693,24 +692,21 @@ if HAVE_NUMBA:
                     np.empty(m))
             step_arguments = arguments[:-1]
             built = True
-            if local:
-                most = 0
-                for block in range(data.shape[0]):
-                    group = _newton(size, step_arguments, work, block, block + 1,
-                                    lane_component[block, 0],
-                                    lane_component[block, LANES - 1] + 1, not have_system)
-                    most = max(most, group[0])
-                    jacobians = max(jacobians, group[1])
-                    converged = converged and group[2]
-                    built = built and group[3]
-                evaluations += most
-            else:
-                group = _newton(size, step_arguments, work, 0, data.shape[0], 0, components,
-                                not have_system)
-                evaluations += group[0]
-                jacobians = group[1]
-                converged = group[2]
-                built = group[3]
+            # Block by block (``local``) or all blocks as one group; one call site, so that
+            # the inlined pass is compiled once.
+            groups = data.shape[0] if local else 1
+            most = 0
+            for group_index in range(groups):
+                first, last = (group_index, group_index + 1) if local else (0, data.shape[0])
+                first_component = lane_component[first, 0] if local else 0
+                last_component = lane_component[first, LANES - 1] + 1 if local else components
+                group = _newton(size, step_arguments, work, first, last, first_component,
+                                last_component, not have_system)
+                most = max(most, group[0])
+                jacobians = max(jacobians, group[1])
+                converged = converged and group[2]
+                built = built and group[3]
+            evaluations += most
             have_system = have_system or built
         for k in range(count):
             out[0, k] = q_hat[k] + b0[k] * force[k]
@@ -726,10 +722,10 @@ if HAVE_NUMBA:
             for component in range(components):
                 missing[component] = not placed[component]
             if missing.any():
-                _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads,
-                                    torque, coefficients, out[0], rest, value, jacobian, False,
-                                    False, positions, True, q, empty, False, empty, False,
-                                    missing), 0, data.shape[0], scratch)
+                _block_pass(size, (data, node_index, lane_mode, lane_component, loads,
+                                   torque, coefficients, out[0], rest, value, jacobian, False,
+                                   False, positions, True, q, empty, False, empty, False,
+                                   missing))
             written = True
         return evaluations, converged, written, have_system, jacobians
 
