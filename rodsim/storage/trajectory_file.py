@@ -116,8 +116,18 @@ class TrajectoryWriter:
             # A killed run's partial file: ours now (its lock is held by resume).
             self.temporary, self._lock = resume.source, resume.take_lock()
         else:
-            handle, self.temporary = make_temporary(self.path, suffix=PARTIAL_SUFFIX)
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            while True:
+                handle, self.temporary = make_temporary(self.path, suffix=PARTIAL_SUFFIX)
+                # Another run's remove_stale_partials may take the new file for a killed
+                # run's between its creation and the lock (and hold or remove it): then
+                # make another.
+                try:
+                    fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    if os.fstat(handle).st_nlink > 0:
+                        break
+                except BlockingIOError:
+                    pass
+                os.close(handle)
             self._lock = handle
             if resume is not None:  # the output itself stays untouched until we finish
                 shutil.copyfile(resume.source, self.temporary)
