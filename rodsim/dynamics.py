@@ -677,7 +677,8 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     try:
         for step in range(first_step, steps + 1):
             state = stepper.step(state)
-            if not math.isfinite(float(state.q.sum() + state.q_dot.sum())):
+            # NaN or inf anywhere in q or q' makes the product so (half the cost of two sums)
+            if not math.isfinite(float(state.q @ state.q_dot)):
                 fail(state, step, "the state became NaN or infinite")
             if step % check_every == 0 or step == steps:
                 mechanical = stepper.kinetic_energy(state) + stepper.strain_energy(state)
