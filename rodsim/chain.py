@@ -558,8 +558,7 @@ class ChainStepper:
                   "tolerance": self.solver.tolerance, "refresh": self.refresh,
                   "max_turn": self.max_turn}
         self.settings = np.array([values[name] for name in kernels.SETTINGS])
-        # Constant profiles hand back one cached tuple: the loads are then computed once.
-        self._steady_loads = forcing.coefficients(0.0) is forcing.coefficients(1.0)
+        self._steady_loads = forcing.steady  # the loads are then computed once
 
     # -- loads ----------------------------------------------------------------------------------
     def loads(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -211,6 +211,11 @@ class Forcing:
             return np.ones(len(self.world_profiles)), np.ones(len(self.node_profiles))
         return None
 
+    @property
+    def steady(self) -> bool:
+        """Whether the loads are the same at every time (constant profiles, no support)."""
+        return self._constant is not None
+
     def coefficients(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """((P_w,), (P_n,)) scalars of the world and node patterns at time t (read-only)."""
         if self._constant is not None:
