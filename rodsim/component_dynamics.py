@@ -24,6 +24,7 @@ from rodsim.warp_blocks import (
     block_component_modes,
     block_loads,
     blocked_pass,
+    has_torque,
 )
 from rodsim.warp_kernels import HAVE_NUMBA
 
@@ -82,6 +83,7 @@ class ComponentStepper:
                                                  basis.node_component, length=BLOCK_NODES,
                                                  dtype=MODE_DTYPE)
             self._loads = block_loads(self._blocks, self.world_values)
+            self._torque = has_torque(self._loads)
         self._cached = (None, None)
         self.iteration_count = self.unconverged_steps = self.jacobian_count = 0
 
@@ -105,8 +107,8 @@ class ComponentStepper:
         elif self._blocks is not None:
             positions = np.empty_like(self.rest) if self.implicit else None
             q1, v1, force = compiled_warping_step(
-                self, state, modes=self._blocks, loads=self._loads, coefficients=world_c,
-                fixed=fixed, positions=positions)
+                self, state, modes=self._blocks, loads=self._loads, torque=self._torque,
+                coefficients=world_c, fixed=fixed, positions=positions)
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed)
         work = state.work + float(force @ (q1 - state.q))

@@ -44,7 +44,7 @@ from rodsim.integrators import NewmarkIntegrator, coupled_propagator, modal_prop
 from rodsim.loads import DOF_PER_NODE, Forcing
 from rodsim.modes import ModalBasis
 from rodsim.reconstruct import EdgeStitcher, linear_positions, warped_positions
-from rodsim.warp_blocks import block_loads, block_modes, blocked_pass, blocked_step
+from rodsim.warp_blocks import block_loads, block_modes, blocked_pass, blocked_step, has_torque
 from rodsim.warp_kernels import HAVE_NUMBA, rotated_force
 
 __all__ = ["METHODS", "Checkpoint", "Model", "State", "make_stepper", "simulate"]
@@ -140,17 +140,19 @@ def force_guess(state: State) -> np.ndarray | None:
     return 2.0 * state.force - state.previous_force
 
 
-def compiled_warping_step(stepper, state: State, *, modes, loads, coefficients: np.ndarray,
-                          fixed: np.ndarray, positions: np.ndarray | None):
+def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
+                          coefficients: np.ndarray, fixed: np.ndarray,
+                          positions: np.ndarray | None):
     """One compiled modal-warping step (``warp_blocks.blocked_step``) of ``stepper``, with its
     bookkeeping: caches the positions the step wrote and counts force evaluations, Jacobians
-    and unconverged steps. Returns (q, q_dot, force) at the step's end."""
+    and unconverged steps. ``torque``: ``warp_blocks.has_torque(loads)``, found once by the
+    stepper. Returns (q, q_dot, force) at the step's end."""
     solver = stepper.model.solver
     result = blocked_step(
         stepper.propagator, state.q, state.q_dot, modes=modes, loads=loads,
         coefficients=coefficients, fixed=fixed, guess=force_guess(state),
         implicit=stepper.implicit, tolerance=solver.tolerance,
-        iterations=solver.iterations, positions=positions)
+        iterations=solver.iterations, positions=positions, torque=torque)
     stepper._cached = (result.q, positions) if result.positions_written else (None, None)
     stepper.iteration_count += result.evaluations if stepper.implicit else 0
     stepper.jacobian_count += result.jacobians
@@ -309,6 +311,7 @@ class WarpingStepper(LinearModalStepper):
             self._force_blocks = self._blocks if self._fused else block_modes(
                 self.phi[nodes], self.rest[nodes], nodes)
             self._block_loads = block_loads(self._force_blocks, self.world_values)
+            self._torque = has_torque(self._block_loads)
 
     def step(self, state: State) -> State:
         t_mid = state.time + 0.5 * self.dt
@@ -324,7 +327,7 @@ class WarpingStepper(LinearModalStepper):
             positions = np.empty_like(self.rest) if fused else None
             q1, v1, force = compiled_warping_step(
                 self, state, modes=self._force_blocks, loads=self._block_loads,
-                coefficients=world_c, fixed=fixed, positions=positions)
+                torque=self._torque, coefficients=world_c, fixed=fixed, positions=positions)
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
