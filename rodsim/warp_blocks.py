@@ -240,6 +240,30 @@ if HAVE_NUMBA:
     # references of every view it makes with an atomic instruction, and in these loops
     # that cost more than the arithmetic (measured: blocks of 32 nodes ran 2x slower).
     @numba.njit(**_INLINE)
+    def _combine_lane(data, block, row, q, base, start, count, out):
+        """out[r, start + j] += sum_k data[block, row + r, k, start + j] q[base + k] for
+        r = 0..2, j < count: four modes to a sweep over the slots, so that the sums make
+        a quarter of the loads and stores of one mode at a time (2.5x faster)."""
+        m = data.shape[2]
+        k = 0
+        while k + 4 <= m:
+            q0, q1, q2, q3 = q[base + k], q[base + k + 1], q[base + k + 2], q[base + k + 3]
+            for r in range(3):
+                for j in range(count):
+                    i = start + j
+                    out[r, i] += ((data[block, row + r, k, i] * q0
+                                   + data[block, row + r, k + 1, i] * q1)
+                                  + (data[block, row + r, k + 2, i] * q2
+                                     + data[block, row + r, k + 3, i] * q3))
+            k += 4
+        while k < m:
+            qk = q[base + k]
+            for r in range(3):
+                for j in range(count):
+                    out[r, start + j] += data[block, row + r, k, start + j] * qk
+            k += 1
+
+    @numba.njit(**_INLINE)
     def _combine(size, data, block, row, q, lane_mode, uniform, out):
         """out[r, i] = sum_k data[block, row + r, k, i] q[lane_mode[block, lane] + k] with
         the lane of slot i, r = 0..2."""
@@ -247,19 +271,15 @@ if HAVE_NUMBA:
         for r in range(3):
             for i in range(size):
                 out[r, i] = 0.0
-        if uniform:
+        if uniform:  # one mode at a time measured faster here (blub_fish: 5-10%)
             for r in range(3):
                 for k in range(data.shape[2]):
                     qk = q[lane_mode[block, 0] + k]
                     for i in range(size):
                         out[r, i] += data[block, row + r, k, i] * qk
             return
-        for r in range(3):
-            for k in range(data.shape[2]):
-                for s in range(LANES):
-                    qk = q[lane_mode[block, s] + k]
-                    for j in range(length):
-                        out[r, s * length + j] += data[block, row + r, k, s * length + j] * qk
+        for s in range(LANES):
+            _combine_lane(data, block, row, q, lane_mode[block, s], s * length, length, out)
 
     @numba.njit(**_INLINE)
     def _turn(size, w, a, b, v, row, sign):
@@ -278,10 +298,22 @@ if HAVE_NUMBA:
 
     # Sums over a compile-time count of slots (size or size // LANES), which they vectorize.
     @numba.njit(**_INLINE)
-    def _sum(values, row, start, count):
+    def _project(data, block, k, g, torque, start, count):
+        """sum_i data[block, :, k, i] . g[:, i] over slots start .. start + count (the rows
+        3..5 only with ``torque``), summed as it goes: no per-slot array stored and read."""
         total = 0.0
-        for j in range(count):
-            total += values[row, start + j]
+        if torque:
+            for j in range(count):
+                i = start + j
+                total += ((data[block, 0, k, i] * g[0, i] + data[block, 1, k, i] * g[1, i]
+                           + data[block, 2, k, i] * g[2, i])
+                          + (data[block, 3, k, i] * g[3, i] + data[block, 4, k, i] * g[4, i]
+                             + data[block, 5, k, i] * g[5, i]))
+        else:
+            for j in range(count):
+                i = start + j
+                total += (data[block, 0, k, i] * g[0, i] + data[block, 1, k, i] * g[1, i]
+                          + data[block, 2, k, i] * g[2, i])
         return total
 
     @numba.njit(**_INLINE)
@@ -326,7 +358,7 @@ if HAVE_NUMBA:
         return (np.empty((3, size)), np.empty((3, size)), np.zeros((6, size)), np.empty(size),
                 np.empty(size), np.empty(size), np.empty(size), np.empty(LANES, dtype=np.bool_),
                 np.empty((3, m, size), dtype=np.float32),
-                np.empty((m, 3, size), dtype=np.float32), np.empty((m, size)),
+                np.empty((m, 3, size), dtype=np.float32), np.empty(size),
                 np.empty((3, size), dtype=np.float32), np.empty(size, dtype=np.float32),
                 np.empty(size, dtype=np.float32), np.empty((6, size), dtype=np.float32))
 
@@ -409,30 +441,26 @@ if HAVE_NUMBA:
             _turn(size, w, a, b, g, 0, -1.0)  # R^T F_t
             if torque:
                 _turn(size, w, a, b, g, 3, -1.0)  # R^T F_r
-            for k in range(m):  # elementwise first, one sum per mode (per lane)
-                if torque:
+            for k in range(m):  # f_k += sum_i Phi_k,i . G_i
+                if uniform:  # elementwise first, then one sum (faster for whole blocks)
                     for i in range(size):
-                        partial[k, i] = (data[block, 0, k, i] * g[0, i]
-                                         + data[block, 1, k, i] * g[1, i]
-                                         + data[block, 2, k, i] * g[2, i]
-                                         + data[block, 3, k, i] * g[3, i]
-                                         + data[block, 4, k, i] * g[4, i]
-                                         + data[block, 5, k, i] * g[5, i])
-                else:
-                    for i in range(size):
-                        partial[k, i] = (data[block, 0, k, i] * g[0, i]
-                                         + data[block, 1, k, i] * g[1, i]
-                                         + data[block, 2, k, i] * g[2, i])
-                if uniform:
+                        partial[i] = (data[block, 0, k, i] * g[0, i]
+                                      + data[block, 1, k, i] * g[1, i]
+                                      + data[block, 2, k, i] * g[2, i])
+                    if torque:
+                        for i in range(size):
+                            partial[i] += (data[block, 3, k, i] * g[3, i]
+                                           + data[block, 4, k, i] * g[4, i]
+                                           + data[block, 5, k, i] * g[5, i])
                     total = 0.0
                     for i in range(size):
-                        total += partial[k, i]
+                        total += partial[i]
                     force[first + k] += total
-                else:
+                else:  # summed as it goes, lane by lane (faster for lanes of 32)
                     for s in range(LANES):
                         if on[s]:
-                            force[lane_mode[block, s] + k] += _sum(partial, k, s * length,
-                                                                   length)
+                            force[lane_mode[block, s] + k] += _project(
+                                data, block, k, g, torque, s * length, length)
             if not do_jacobian:
                 continue
             # The Jacobian only shapes the Newton matrix, so float32 is ample for it (the
