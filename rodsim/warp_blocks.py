@@ -544,61 +544,80 @@ if HAVE_NUMBA:
                                       + left[k, 2, i] * right[2, l, i])
                     jacobian[component, k, l] += first_row
 
+    # Small dense systems, one per component (hair: 2,228 of 8 x 8), indexed, not sliced:
+    # numpy's LAPACK calls cost ~1 us of overhead each, and so did copies and views.
     @numba.njit(**_INLINE)
-    def _solve_small(system, component, rhs, out, base, a, x):
-        """out[base:base + n] = system[component]^-1 rhs[base:base + n] for a small dense
-        matrix (Gaussian elimination with partial pivoting in the work arrays a (n, n) and
-        x (n,), indexed, not sliced: numpy's solve costs ~1 us of overhead per call, too much
-        for one system per hair strand, and so did a copy and views per call)."""
-        n = x.shape[0]
-        for row in range(n):
-            x[row] = rhs[base + row]
-            for k in range(n):
-                a[row, k] = system[component, row, k]
+    def _factor_small(matrix, component, pivot):
+        """LU factors of matrix[component] (n, n) in place, with partial pivoting: row
+        pivot[component, col] swapped with row col at step col."""
+        n = matrix.shape[1]
         for col in range(n):
-            pivot = col
+            best = col
             for row in range(col + 1, n):
-                if abs(a[row, col]) > abs(a[pivot, col]):
-                    pivot = row
-            if pivot != col:
+                if abs(matrix[component, row, col]) > abs(matrix[component, best, col]):
+                    best = row
+            pivot[component, col] = best
+            if best != col:
                 for k in range(n):
-                    a[col, k], a[pivot, k] = a[pivot, k], a[col, k]
-                x[col], x[pivot] = x[pivot], x[col]
-            inverse = 1.0 / a[col, col]
+                    matrix[component, col, k], matrix[component, best, k] = (
+                        matrix[component, best, k], matrix[component, col, k])
+            inverse = 1.0 / matrix[component, col, col]
             for row in range(col + 1, n):
-                factor = a[row, col] * inverse
+                factor = matrix[component, row, col] * inverse
+                matrix[component, row, col] = factor
                 if factor != 0.0:
-                    for k in range(col, n):
-                        a[row, k] -= factor * a[col, k]
-                    x[row] -= factor * x[col]
+                    for k in range(col + 1, n):
+                        matrix[component, row, k] -= factor * matrix[component, col, k]
+
+    @numba.njit(**_INLINE)
+    def _solve_factored(matrix, component, pivot, values, base):
+        """values[base:base + n] <- matrix^-1 values for the factors of ``_factor_small``."""
+        n = matrix.shape[1]
+        for col in range(n):
+            swap = pivot[component, col]
+            if swap != col:
+                values[base + col], values[base + swap] = values[base + swap], values[base + col]
+        for row in range(1, n):
+            total = values[base + row]
+            for k in range(row):
+                total -= matrix[component, row, k] * values[base + k]
+            values[base + row] = total
         for row in range(n - 1, -1, -1):
-            total = x[row]
+            total = values[base + row]
             for k in range(row + 1, n):
-                total -= a[row, k] * out[base + k]
-            out[base + row] = total / a[row, row]
+                total -= matrix[component, row, k] * values[base + k]
+            values[base + row] = total / matrix[component, row, row]
 
     @numba.njit(**_INLINE)
     def _newton(size, arguments, work, first_block, last_block, first_component,
-                last_component, renew):
+                last_component):
         """Newton iterations of ``_blocked_step`` for components first_component ..
         last_component - 1, whose nodes are in blocks first_block .. last_block - 1.
-        Returns (force evaluations, Jacobians taken, converged, whether the Newton
-        matrices were set)."""
+        Returns (force evaluations, Jacobians taken, converged).
+
+        Each component's Newton matrix A0 = dr/df = I - J b0 is factored where the
+        Jacobian J is taken; Broyden's (good) updates after it are kept in product form:
+        with full steps s_j (the change of f), A_k^-1 = prod_j (I + s_j+1 s_j^T / |s_j|^2)
+        A0^-1 and the next step is -A_k^-1 r scaled by |s_k|^2 / (s_k . z + |s_k|^2), z the
+        product applied to r (Kelley, Iterative Methods for Linear and Nonlinear
+        Equations, SIAM 1995, 7.3). The iterates are those of updating A and solving anew,
+        for one LU solve and k dot products an iteration instead of a factorization."""
         (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
          coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-         positions, fuse, system, have_system, out) = arguments
-        (q_hat, b0, value, jacobian, force, trial, residual, step, active, placed, empty,
-         scratch, small, small_rhs) = work
+         positions, fuse, out) = arguments
+        (q_hat, b0, value, jacobian, force, trial, residual, active, placed, empty, scratch,
+         factors, pivot, history, history_norm, history_count) = work
         m = data.shape[2]
-        modes = range(first_component * m, last_component * m)
         evaluations = 0
         jacobians = 0
         previous = np.inf
         remaining = last_component - first_component
-        built = False
+        renew = True
         for iteration in range(iterations):
-            for k in modes:
-                trial[k] = q_hat[k] + b0[k] * force[k]
+            for component in range(first_component, last_component):
+                if active[component]:
+                    for k in range(component * m, component * m + m):
+                        trial[k] = q_hat[k] + b0[k] * force[k]
             with_positions = fuse and iteration > 0
             _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
                                 coefficients, trial, rest, value, jacobian, True, renew,
@@ -616,12 +635,9 @@ if HAVE_NUMBA:
                 for k in range(component * m, component * m + m):
                     value[k] += fixed[k]
                     r = force[k] - value[k]
+                    residual[k] = r
                     distance += r * r
                     scale += value[k] * value[k]
-                    if iteration > 0 and not renew:
-                        residual[k] = r - residual[k]  # the change of r over the step
-                    else:
-                        residual[k] = r
                 if math.sqrt(distance) <= tolerance * (math.sqrt(scale) + 1e-300):
                     active[component] = False
                     placed[component] = with_positions
@@ -631,6 +647,7 @@ if HAVE_NUMBA:
             if remaining == 0:
                 break
             left_total = math.sqrt(left_total)
+            stalled = False
             for component in range(first_component, last_component):
                 if not active[component]:
                     continue
@@ -638,32 +655,43 @@ if HAVE_NUMBA:
                 if renew:
                     for k in range(m):
                         for l in range(m):
-                            system[component, k, l] = -jacobian[component, k, l] * b0[base + l]
-                        system[component, k, k] += 1.0
-                elif iteration > 0:
-                    # Broyden: A += (dr - A df) df^T / (df . df), df = the last step.
-                    norm = 0.0
+                            factors[component, k, l] = -jacobian[component, k, l] * b0[base + l]
+                        factors[component, k, k] += 1.0
+                    _factor_small(factors, component, pivot)
+                    history_count[component] = 0
+                _solve_factored(factors, component, pivot, residual, base)  # z = A0^-1 r
+                count = history_count[component]
+                for j in range(count - 1):
+                    along = 0.0
                     for k in range(m):
-                        norm += step[base + k] * step[base + k]
-                    if norm > 0.0:
-                        for k in range(m):
-                            predicted = 0.0
-                            for l in range(m):
-                                predicted += system[component, k, l] * step[base + l]
-                            gap = (residual[base + k] - predicted) / norm
-                            for l in range(m):
-                                system[component, k, l] += gap * step[base + l]
-                for k in range(base, base + m):
-                    residual[k] = force[k] - value[k]
-                _solve_small(system, component, residual, step, base, small, small_rhs)
-                for k in range(base, base + m):
-                    step[k] = -step[k]
-                    force[k] += step[k]
-            built = True
+                        along += history[component, j, k] * residual[base + k]
+                    along /= history_norm[component, j]
+                    for k in range(m):
+                        residual[base + k] += along * history[component, j + 1, k]
+                scale = 1.0
+                if count > 0:
+                    along = 0.0
+                    for k in range(m):
+                        along += history[component, count - 1, k] * residual[base + k]
+                    denominator = along + history_norm[component, count - 1]
+                    if abs(denominator) > 1e-12 * history_norm[component, count - 1]:
+                        scale = history_norm[component, count - 1] / denominator
+                    else:  # a singular update: step with the matrix as it is, renew next
+                        stalled = True
+                norm = 0.0
+                for k in range(m):
+                    change = -scale * residual[base + k]
+                    history[component, count, k] = change
+                    norm += change * change
+                    force[base + k] += change
+                history_norm[component, count] = norm
+                history_count[component] = count + 1
+                if not norm > 0.0:  # no step: a later product would divide by zero
+                    stalled = True
             # Renew the Jacobian when the components left stall (also the first time).
-            renew = left_total > 0.1 * previous
+            renew = stalled or left_total > 0.1 * previous
             previous = left_total
-        return evaluations, jacobians, remaining == 0, built
+        return evaluations, jacobians, remaining == 0
 
     @numba.njit(**_JIT)
     def _blocked_step(size, arguments):
@@ -673,23 +701,22 @@ if HAVE_NUMBA:
 
         Newton on r(f) = f - F(q^ + b0 f), one m x m block per component, each converged
         on its own (|r_c| <= tolerance |f_c|; later evaluations visit only the blocks of
-        components still iterating): ``system`` (C, m, m) holds the Newton matrices
-        dr/df = I - J b0 (carried from the last step when ``have_system``), improved by
-        a Broyden update after every iteration and renewed from the Jacobian whenever an
-        iteration fails to shrink the residual of the components left tenfold. With
-        ``local`` (each block holds whole components) the iterations run block by block,
-        while its mode data are in the cache. Returns (force evaluations (the most any
-        block took), converged, positions written, have_system, Jacobians taken).
-        ``arguments``: (q, v, transition, load, data, node_index, lane_mode, lane_component,
-        loads, torque, coefficients, fixed, guess, use_guess, implicit, tolerance,
-        iterations, rest, positions, fuse, system, have_system, out, local)."""
+        components still iterating): the Newton matrices dr/df = I - J b0, taken from
+        the Jacobian at the first iteration, improved by a Broyden update after every
+        iteration (``_newton``) and renewed from the Jacobian whenever an iteration fails
+        to shrink the residual of the components left tenfold. With ``local`` (each
+        block holds whole components) the iterations run block by block, while its mode
+        data are in the cache. Returns (force evaluations (the most any block took),
+        converged, positions written, Jacobians taken). ``arguments``: (q, v,
+        transition, load, data, node_index, lane_mode, lane_component, loads, torque,
+        coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
+        positions, fuse, components, out, local)."""
         numba.literally(size)
         (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
          coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-         positions, fuse, system, have_system, out, local) = arguments
+         positions, fuse, components, out, local) = arguments
         count = q.shape[0]
         m = data.shape[2]
-        components = system.shape[0]
         q_hat = transition[:, 0, 0] * q + transition[:, 0, 1] * v
         v_hat = transition[:, 1, 0] * q + transition[:, 1, 1] * v
         b0 = load[:, 0]
@@ -715,11 +742,12 @@ if HAVE_NUMBA:
         else:
             force[:] = guess
         if implicit:
-            work = (q_hat, b0, value, jacobian, force, trial, np.empty(count),
-                    np.empty(count), active, placed, empty, scratch, np.empty((m, m)),
-                    np.empty(m))
-            step_arguments = arguments[:-1]
-            built = True
+            work = (q_hat, b0, value, jacobian, force, trial, np.empty(count), active,
+                    placed, empty, scratch, np.empty((components, m, m)),
+                    np.empty((components, m), dtype=np.int64),
+                    np.empty((components, iterations, m)), np.empty((components, iterations)),
+                    np.zeros(components, dtype=np.int64))
+            step_arguments = arguments[:20] + (out,)
             # Block by block (``local``) or all blocks as one group; one call site, so that
             # the inlined pass is compiled once.
             groups = data.shape[0] if local else 1
@@ -729,13 +757,11 @@ if HAVE_NUMBA:
                 first_component = lane_component[first, 0] if local else 0
                 last_component = lane_component[first, LANES - 1] + 1 if local else components
                 group = _newton(size, step_arguments, work, first, last, first_component,
-                                last_component, not have_system)
+                                last_component)
                 most = max(most, group[0])
                 jacobians = max(jacobians, group[1])
                 converged = converged and group[2]
-                built = built and group[3]
             evaluations += most
-            have_system = have_system or built
         for k in range(count):
             out[0, k] = q_hat[k] + b0[k] * force[k]
             out[1, k] = v_hat[k] + b1[k] * force[k]
@@ -755,7 +781,7 @@ if HAVE_NUMBA:
                                    False, positions, True, q, empty, False, empty, False,
                                    missing))
             written = True
-        return evaluations, converged, written, have_system, jacobians
+        return evaluations, converged, written, jacobians
 
     # One entry point per block size, the size a literal there (a literal argument given
     # from Python would be dispatched anew at every call: 0.6 s); the arguments travel as
@@ -840,8 +866,7 @@ def blocked_pass(modes: BlockedModes, q: np.ndarray, *, loads: np.ndarray | None
 @dataclass(frozen=True)
 class StepResult:
     """What ``blocked_step`` did: q1, v1, force (K,), force evaluations and Jacobians
-    taken, whether Newton converged, whether ``positions`` hold the positions at q1, and
-    whether ``system`` holds Newton matrices for the next step."""
+    taken, whether Newton converged and whether ``positions`` hold the positions at q1."""
 
     q: np.ndarray
     v: np.ndarray
@@ -850,34 +875,28 @@ class StepResult:
     jacobians: int
     converged: bool
     positions_written: bool
-    have_system: bool
 
 
 def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
                  coefficients: np.ndarray, fixed: np.ndarray, guess: np.ndarray | None,
                  implicit: bool, tolerance: float, iterations: int,
-                 positions: np.ndarray | None, system: np.ndarray | None = None,
-                 have_system: bool = False, torque: bool | None = None) -> StepResult:
+                 positions: np.ndarray | None, torque: bool | None = None) -> StepResult:
     """One compiled modal warping step over blocked modes (numba only).
 
     ``positions`` (n, 3): when given (the force nodes are all the nodes), it receives the
-    positions at the step's end from the last force evaluation. ``system``
-    (component_count, m, m): Newton matrices carried between steps (``have_system``: it
-    holds them); without it the Jacobian is taken at every step. ``torque``:
+    positions at the step's end from the last force evaluation. The Jacobian is taken
+    at every step (carrying the Newton matrices across steps was measured to cost more
+    evaluations than it saves: ``rodsim.dynamics.WarpingStepper.step``). ``torque``:
     ``has_torque(loads)`` when known (found from ``loads`` otherwise).
     """
     count = q.shape[0]
     out = np.empty((3, count))
     use_guess = guess is not None
     fuse = positions is not None
-    if system is None:
-        m = modes.mode_count
-        system, have_system = np.empty((modes.component_count, m, m)), False
-    evaluations, converged, written, have_system, jacobians = _STEPS[modes.data.shape[3]]((
+    evaluations, converged, written, jacobians = _STEPS[modes.data.shape[3]]((
         q, v, propagator.transition, propagator.load, modes.data,
         modes.node_index, modes.lane_mode, modes.lane_component, loads,
         has_torque(loads) if torque is None else torque, coefficients, fixed,
         guess if use_guess else q, use_guess, implicit, tolerance, iterations, modes.rest,
-        positions if fuse else _NO_ROWS, fuse, system, have_system, out, modes.local))
-    return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written,
-                      have_system)
+        positions if fuse else _NO_ROWS, fuse, modes.component_count, out, modes.local))
+    return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written)
