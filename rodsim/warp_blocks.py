@@ -317,17 +317,62 @@ if HAVE_NUMBA:
         return total
 
     @numba.njit(**_INLINE)
-    def _row_sums(left, right, k, k2, l, start, count):
-        """(sum left_k . right_l, sum left_k2 . right_l) over slots start .. start + count."""
-        first_row = np.float32(0.0)
-        second_row = np.float32(0.0)
+    def _dot_sum(left, right, k, l, start, count):
+        """sum left_k . right_l over slots start .. start + count (float32)."""
+        total = np.float32(0.0)
         for j in range(count):
             i = start + j
-            first_row += (left[k, 0, i] * right[0, l, i] + left[k, 1, i] * right[1, l, i]
-                          + left[k, 2, i] * right[2, l, i])
-            second_row += (left[k2, 0, i] * right[0, l, i] + left[k2, 1, i] * right[1, l, i]
-                           + left[k2, 2, i] * right[2, l, i])
-        return first_row, second_row
+            total += (left[k, 0, i] * right[0, l, i] + left[k, 1, i] * right[1, l, i]
+                      + left[k, 2, i] * right[2, l, i])
+        return total
+
+    @numba.njit(**_INLINE)
+    def _tile_sums(left, right, k, l, start, count):
+        """sum left_k+a . right_l+b over slots start .. start + count for a < 4, b < 2:
+        eight sums from 18 loads a slot (one row and column at a time: 9 loads for two)."""
+        s00 = s01 = s10 = s11 = s20 = s21 = s30 = s31 = np.float32(0.0)
+        for j in range(count):
+            i = start + j
+            x0, y0, z0 = right[0, l, i], right[1, l, i], right[2, l, i]
+            x1, y1, z1 = right[0, l + 1, i], right[1, l + 1, i], right[2, l + 1, i]
+            a, b, c = left[k, 0, i], left[k, 1, i], left[k, 2, i]
+            s00 += a * x0 + b * y0 + c * z0
+            s01 += a * x1 + b * y1 + c * z1
+            a, b, c = left[k + 1, 0, i], left[k + 1, 1, i], left[k + 1, 2, i]
+            s10 += a * x0 + b * y0 + c * z0
+            s11 += a * x1 + b * y1 + c * z1
+            a, b, c = left[k + 2, 0, i], left[k + 2, 1, i], left[k + 2, 2, i]
+            s20 += a * x0 + b * y0 + c * z0
+            s21 += a * x1 + b * y1 + c * z1
+            a, b, c = left[k + 3, 0, i], left[k + 3, 1, i], left[k + 3, 2, i]
+            s30 += a * x0 + b * y0 + c * z0
+            s31 += a * x1 + b * y1 + c * z1
+        return s00, s01, s10, s11, s20, s21, s30, s31
+
+    @numba.njit(**_INLINE)
+    def _add_jacobian(left, right, start, count, jacobian, component):
+        """jacobian[component, k, l] += sum left_k . right_l over slots start .. start +
+        count, for all k, l < m: in tiles of 4 x 2, the rows and columns left over one by
+        one."""
+        m = left.shape[0]
+        k = 0
+        while k + 4 <= m:
+            l = 0
+            while l + 2 <= m:
+                sums = _tile_sums(left, right, k, l, start, count)
+                for a in range(4):
+                    jacobian[component, k + a, l] += sums[2 * a]
+                    jacobian[component, k + a, l + 1] += sums[2 * a + 1]
+                l += 2
+            if l < m:
+                for a in range(4):
+                    jacobian[component, k + a, l] += _dot_sum(left, right, k + a, l, start,
+                                                              count)
+            k += 4
+        while k < m:
+            for l in range(m):
+                jacobian[component, k, l] += _dot_sum(left, right, k, l, start, count)
+            k += 1
 
     @numba.njit(**_INLINE)
     def _load_row(size, g, loads, coefficients, block, j):
@@ -506,43 +551,13 @@ if HAVE_NUMBA:
                         left[k, 0, i] += h1 * g32[5, i] - h2 * g32[4, i]
                         left[k, 1, i] += h2 * g32[3, i] - h0 * g32[5, i]
                         left[k, 2, i] += h0 * g32[4, i] - h1 * g32[3, i]
-            if not uniform:  # J[k, l] += sum_i left_k . right_l over each lane's slots
+            if uniform:  # J[k, l] += sum_i left_k . right_l
+                _add_jacobian(left, right, 0, size, jacobian, lane_component[block, 0])
+            else:  # over each lane's slots
                 for s in range(LANES):
                     if on[s]:
-                        component = lane_component[block, s]
-                        for k in range(0, m, 2):
-                            k2 = min(k + 1, m - 1)  # an odd last row: summed twice, kept once
-                            for l in range(m):
-                                first_row, second_row = _row_sums(left, right, k, k2, l,
-                                                                  s * length, length)
-                                jacobian[component, k, l] += first_row
-                                if k2 > k:
-                                    jacobian[component, k2, l] += second_row
-                continue
-            # J[k, l] += sum_i left_k . right_l, two rows k at a time (fewer loads).
-            component = lane_component[block, 0]
-            for k in range(0, m - 1, 2):
-                for l in range(m):
-                    first_row = np.float32(0.0)
-                    second_row = np.float32(0.0)
-                    for i in range(size):
-                        first_row += (left[k, 0, i] * right[0, l, i]
-                                      + left[k, 1, i] * right[1, l, i]
-                                      + left[k, 2, i] * right[2, l, i])
-                        second_row += (left[k + 1, 0, i] * right[0, l, i]
-                                       + left[k + 1, 1, i] * right[1, l, i]
-                                       + left[k + 1, 2, i] * right[2, l, i])
-                    jacobian[component, k, l] += first_row
-                    jacobian[component, k + 1, l] += second_row
-            if m % 2:
-                k = m - 1
-                for l in range(m):
-                    first_row = np.float32(0.0)
-                    for i in range(size):
-                        first_row += (left[k, 0, i] * right[0, l, i]
-                                      + left[k, 1, i] * right[1, l, i]
-                                      + left[k, 2, i] * right[2, l, i])
-                    jacobian[component, k, l] += first_row
+                        _add_jacobian(left, right, s * length, length, jacobian,
+                                      lane_component[block, s])
 
     # Small dense systems, one per component (hair: 2,228 of 8 x 8), indexed, not sliced:
     # numpy's LAPACK calls cost ~1 us of overhead each, and so did copies and views.
