@@ -11,6 +11,7 @@ without numba a vectorized numpy version of the same step runs.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -21,6 +22,7 @@ from rodsim.errors import InputError
 from rodsim.integrators import modal_propagator
 from rodsim.rotations import apply_left_jacobian, rotate, rotation_coefficients
 from rodsim.warp_blocks import (
+    LANES,
     block_component_modes,
     block_loads,
     blocked_pass,
@@ -35,6 +37,7 @@ BLOCK_NODES = 32  # nodes per lane: one TressFX strand; longer components span m
 # by at most 3.6e-6 m (median 1e-10 m) of 0.36 m of motion, 7x what the Newton tolerance
 # 1e-8 itself leaves (0.5e-6 m against 1e-10); the step is ~20% faster.
 MODE_DTYPE = np.float32
+REVIEW_STEPS = 64  # steps between reviews of the block layout, at most (_review_layout)
 
 
 def _project(basis: ComponentModalBasis, nodes: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -44,6 +47,16 @@ def _project(basis: ComponentModalBasis, nodes: np.ndarray, values: np.ndarray) 
     for pattern, value in enumerate(values):
         np.add.at(modal[pattern], where, np.einsum("njm,nj->nm", basis.node_shape[nodes], value))
     return modal
+
+
+def _block_cost(difficulty: np.ndarray, order: np.ndarray) -> float:
+    """Sum over blocks of ``LANES`` consecutive components of ``order`` of their most
+    difficult one (the force evaluations a layout would take, roughly: a component of
+    more than one lane's nodes counts as one)."""
+    ranked = difficulty[order]
+    padded = np.zeros(-(-ranked.size // LANES) * LANES)
+    padded[:ranked.size] = ranked
+    return float(padded.reshape(-1, LANES).max(axis=1).sum())
 
 
 class ComponentStepper:
@@ -77,15 +90,60 @@ class ComponentStepper:
         # World loads on every node (point loads included): one layout for force and warp.
         self.world_values = np.zeros((forcing.world_values.shape[0], node_count, 6))
         self.world_values[:, forcing.world_nodes] = forcing.world_values
-        self._blocks = self._loads = None
+        self._blocks = self._loads = self._order = self._mode_order = None
+        self._propagator = self.propagator
         if HAVE_NUMBA and self.warping:
-            self._blocks = block_component_modes(basis.node_shape, self.rest,
-                                                 basis.node_component, length=BLOCK_NODES,
-                                                 dtype=MODE_DTYPE)
-            self._loads = block_loads(self._blocks, self.world_values)
+            self._lay_out(np.arange(basis.component_count))
             self._torque = has_torque(self._loads)
+            count = basis.component_count
+            self._component_evaluations = np.zeros(count, dtype=np.int64)
+            self._difficulty = np.zeros(count)  # recent force evaluations, basis order
+            self._steps_taken, self._next_review, self._review_interval = 0, 2, 2
         self._cached = (None, None)
         self.iteration_count = self.unconverged_steps = self.jacobian_count = 0
+
+    # -- block layout ---------------------------------------------------------------------
+    def _lay_out(self, order: np.ndarray) -> None:
+        """Blocks of the components in ``order`` (C,) (basis component indices, the first
+        eight to the first block and so on), and the modes and propagator in that order."""
+        basis = self.basis
+        rank = np.empty_like(order)
+        rank[order] = np.arange(order.size)
+        self._blocks = block_component_modes(basis.node_shape, self.rest,
+                                             rank[basis.node_component], length=BLOCK_NODES,
+                                             dtype=MODE_DTYPE)
+        self._loads = block_loads(self._blocks, self.world_values)
+        self._order = order
+        if np.array_equal(order, np.arange(order.size)):
+            self._mode_order, self._propagator = None, self.propagator
+            return
+        m = basis.modes_per_component
+        self._mode_order = (order[:, None] * m + np.arange(m)).ravel()
+        p = self.propagator
+        self._propagator = dataclasses.replace(
+            p, eigenvalue=p.eigenvalue[self._mode_order], damping=p.damping[self._mode_order],
+            transition=p.transition[self._mode_order], load=p.load[self._mode_order],
+            load_slope=p.load_slope[self._mode_order])
+
+    def _review_layout(self) -> None:
+        """Regroup the components by how many force evaluations they took lately, when
+        that would cut the evaluations of the blocks (each iterates as long as its slowest
+        component) by a tenth: the hair strands that swing hardest then share blocks
+        (mohawk: blocks took 3.45 evaluations a step on average for 2.34 a strand). The
+        result does not depend on the grouping (``warp_blocks._newton``), only the time.
+        Reviewed after 2, 4, 8, ... steps, then every 64."""
+        evaluations = np.empty(self._component_evaluations.size)
+        evaluations[self._order] = self._component_evaluations
+        self._difficulty = 0.5 * self._difficulty + 0.5 * evaluations
+        self._steps_taken += 1
+        if self._steps_taken < self._next_review or not self._blocks.local:
+            return
+        self._review_interval = min(2 * self._review_interval, REVIEW_STEPS)
+        self._next_review = self._steps_taken + self._review_interval
+        current = _block_cost(self._difficulty, self._order)
+        order = np.argsort(-self._difficulty, kind="stable")
+        if _block_cost(self._difficulty, order) < 0.9 * current:
+            self._lay_out(order)
 
     # -- set-up ---------------------------------------------------------------------------
     def initial_state(self, velocity: np.ndarray) -> State:
@@ -108,7 +166,11 @@ class ComponentStepper:
             positions = np.empty_like(self.rest) if self.implicit else None
             q1, v1, force = compiled_warping_step(
                 self, state, modes=self._blocks, loads=self._loads, torque=self._torque,
-                coefficients=world_c, fixed=fixed, positions=positions)
+                coefficients=world_c, fixed=fixed, positions=positions,
+                order=self._mode_order, propagator=self._propagator,
+                component_evaluations=self._component_evaluations)
+            if self.implicit:
+                self._review_layout()
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed)
         work = state.work + float(force @ (q1 - state.q))
@@ -185,8 +247,11 @@ class ComponentStepper:
         if cached_q is state.q and not with_velocity:
             return cached, None
         if self._blocks is not None:
-            parts = blocked_pass(self._blocks, state.q, positions=True,
-                                 velocity_q=state.q_dot if with_velocity else None)
+            order = self._mode_order
+            q = state.q if order is None else state.q[order]
+            q_dot = state.q_dot if order is None else state.q_dot[order]
+            parts = blocked_pass(self._blocks, q, positions=True,
+                                 velocity_q=q_dot if with_velocity else None)
             return parts["positions"], parts.get("velocities")
         w, u = self._local(state.q)
         if not self.warping:

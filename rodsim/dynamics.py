@@ -142,22 +142,41 @@ def force_guess(state: State) -> np.ndarray | None:
 
 def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
                           coefficients: np.ndarray, fixed: np.ndarray,
-                          positions: np.ndarray | None):
+                          positions: np.ndarray | None, order: np.ndarray | None = None,
+                          propagator=None, component_evaluations: np.ndarray | None = None):
     """One compiled modal-warping step (``warp_blocks.blocked_step``) of ``stepper``, with its
     bookkeeping: caches the positions the step wrote and counts force evaluations, Jacobians
     and unconverged steps. ``torque``: ``warp_blocks.has_torque(loads)``, found once by the
-    stepper. Returns (q, q_dot, force) at the step's end."""
+    stepper. ``order`` (K,): where ``modes`` hold the modes in another order, the mode of
+    the basis at each of their places, and ``propagator`` the stepper's in that order
+    (``component_evaluations`` is then in that order too). Returns (q, q_dot, force) at
+    the step's end, in the basis's order."""
     solver = stepper.model.solver
+    q, q_dot, guess = state.q, state.q_dot, force_guess(state)
+    if order is not None:
+        q, q_dot, fixed = q[order], q_dot[order], fixed[order]
+        guess = None if guess is None else guess[order]
     result = blocked_step(
-        stepper.propagator, state.q, state.q_dot, modes=modes, loads=loads,
-        coefficients=coefficients, fixed=fixed, guess=force_guess(state),
+        propagator or stepper.propagator, q, q_dot, modes=modes, loads=loads,
+        coefficients=coefficients, fixed=fixed, guess=guess,
         implicit=stepper.implicit, tolerance=solver.tolerance,
-        iterations=solver.iterations, positions=positions, torque=torque)
-    stepper._cached = (result.q, positions) if result.positions_written else (None, None)
+        iterations=solver.iterations, positions=positions, torque=torque,
+        component_evaluations=component_evaluations)
+    q1, v1, force = result.q, result.v, result.force
+    if order is not None:
+        q1, v1, force = (_unpermuted(values, order) for values in (q1, v1, force))
+    stepper._cached = (q1, positions) if result.positions_written else (None, None)
     stepper.iteration_count += result.evaluations if stepper.implicit else 0
     stepper.jacobian_count += result.jacobians
     stepper.unconverged_steps += not result.converged
-    return result.q, result.v, result.force
+    return q1, v1, force
+
+
+def _unpermuted(values: np.ndarray, order: np.ndarray) -> np.ndarray:
+    """values[i] belongs at order[i]: the array in the basis's order."""
+    out = np.empty_like(values)
+    out[order] = values
+    return out
 
 
 class LinearModalStepper:

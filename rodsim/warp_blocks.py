@@ -621,53 +621,60 @@ if HAVE_NUMBA:
          coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
          positions, fuse, out) = arguments
         (q_hat, b0, value, jacobian, force, trial, residual, active, placed, empty, scratch,
-         factors, pivot, history, history_norm, history_count) = work
+         factors, pivot, history, history_norm, history_count, renewing, stalled, distance,
+         component_evaluations) = work
         m = data.shape[2]
         evaluations = 0
         jacobians = 0
-        previous = np.inf
         remaining = last_component - first_component
-        renew = True
+        for component in range(first_component, last_component):
+            renewing[component] = True
+            distance[component] = np.inf
         for iteration in range(iterations):
+            with_jacobian = False
             for component in range(first_component, last_component):
                 if active[component]:
+                    with_jacobian = with_jacobian or renewing[component]
                     for k in range(component * m, component * m + m):
                         trial[k] = q_hat[k] + b0[k] * force[k]
             with_positions = fuse and iteration > 0
             _pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
-                                coefficients, trial, rest, value, jacobian, True, renew,
-                                positions, with_positions, q, empty, False, empty, False,
-                                active), first_block, last_block, scratch)
+                                coefficients, trial, rest, value, jacobian, True,
+                                with_jacobian, positions, with_positions, q, empty, False,
+                                empty, False, active), first_block, last_block, scratch)
             evaluations += 1
-            if renew:
+            if with_jacobian:
                 jacobians += 1
-            left_total = 0.0
             for component in range(first_component, last_component):
                 if not active[component]:
                     continue
-                distance = 0.0
+                size2 = 0.0
                 scale = 0.0
                 for k in range(component * m, component * m + m):
                     value[k] += fixed[k]
                     r = force[k] - value[k]
                     residual[k] = r
-                    distance += r * r
+                    size2 += r * r
                     scale += value[k] * value[k]
-                if math.sqrt(distance) <= tolerance * (math.sqrt(scale) + 1e-300):
+                component_evaluations[component] = iteration + 1
+                if math.sqrt(size2) <= tolerance * (math.sqrt(scale) + 1e-300):
                     active[component] = False
                     placed[component] = with_positions
                     remaining -= 1
                 else:
-                    left_total += distance
+                    # Renew this component's matrix at the next evaluation where its
+                    # residual stalls (shrinks by less than 10x): each component on its
+                    # own, so that which components share a block changes the time, never
+                    # the result.
+                    stalled[component] = size2 > 0.01 * distance[component]
+                    distance[component] = size2
             if remaining == 0:
                 break
-            left_total = math.sqrt(left_total)
-            stalled = False
             for component in range(first_component, last_component):
                 if not active[component]:
                     continue
                 base = component * m
-                if renew:
+                if renewing[component]:  # the pass took the Jacobian (asked for)
                     for k in range(m):
                         for l in range(m):
                             factors[component, k, l] = -jacobian[component, k, l] * b0[base + l]
@@ -692,7 +699,7 @@ if HAVE_NUMBA:
                     if abs(denominator) > 1e-12 * history_norm[component, count - 1]:
                         scale = history_norm[component, count - 1] / denominator
                     else:  # a singular update: step with the matrix as it is, renew next
-                        stalled = True
+                        stalled[component] = True
                 norm = 0.0
                 for k in range(m):
                     change = -scale * residual[base + k]
@@ -702,10 +709,8 @@ if HAVE_NUMBA:
                 history_norm[component, count] = norm
                 history_count[component] = count + 1
                 if not norm > 0.0:  # no step: a later product would divide by zero
-                    stalled = True
-            # Renew the Jacobian when the components left stall (also the first time).
-            renew = stalled or left_total > 0.1 * previous
-            previous = left_total
+                    stalled[component] = True
+                renewing[component] = stalled[component]
         return evaluations, jacobians, remaining == 0
 
     @numba.njit(**_JIT)
@@ -719,17 +724,19 @@ if HAVE_NUMBA:
         components still iterating): the Newton matrices dr/df = I - J b0, taken from
         the Jacobian at the first iteration, improved by a Broyden update after every
         iteration (``_newton``) and renewed from the Jacobian whenever an iteration fails
-        to shrink the residual of the components left tenfold. With ``local`` (each
-        block holds whole components) the iterations run block by block, while its mode
-        data are in the cache. Returns (force evaluations (the most any block took),
-        converged, positions written, Jacobians taken). ``arguments``: (q, v,
-        transition, load, data, node_index, lane_mode, lane_component, loads, torque,
-        coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-        positions, fuse, components, out, local)."""
+        to shrink the component's residual tenfold. With ``local`` (each block holds
+        whole components) the iterations run block by block, while its mode data are in
+        the cache. Returns (force evaluations (the most any block took), converged,
+        positions written, Jacobians taken (the most any block took));
+        component_evaluations (C,) receives each component's force evaluations.
+        ``arguments``: (q, v, transition, load, data, node_index, lane_mode,
+        lane_component, loads, torque, coefficients, fixed, guess, use_guess, implicit,
+        tolerance, iterations, rest, positions, fuse, components, out, local,
+        component_evaluations)."""
         numba.literally(size)
         (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
          coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-         positions, fuse, components, out, local) = arguments
+         positions, fuse, components, out, local, component_evaluations) = arguments
         count = q.shape[0]
         m = data.shape[2]
         q_hat = transition[:, 0, 0] * q + transition[:, 0, 1] * v
@@ -756,12 +763,15 @@ if HAVE_NUMBA:
                 force[k] = value[k] + fixed[k]
         else:
             force[:] = guess
+        component_evaluations[:] = evaluations
         if implicit:
             work = (q_hat, b0, value, jacobian, force, trial, np.empty(count), active,
                     placed, empty, scratch, np.empty((components, m, m)),
                     np.empty((components, m), dtype=np.int64),
                     np.empty((components, iterations, m)), np.empty((components, iterations)),
-                    np.zeros(components, dtype=np.int64))
+                    np.zeros(components, dtype=np.int64), np.empty(components, dtype=np.bool_),
+                    np.empty(components, dtype=np.bool_), np.empty(components),
+                    component_evaluations)
             step_arguments = arguments[:20] + (out,)
             # Block by block (``local``) or all blocks as one group; one call site, so that
             # the inlined pass is compiled once.
@@ -895,7 +905,8 @@ class StepResult:
 def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
                  coefficients: np.ndarray, fixed: np.ndarray, guess: np.ndarray | None,
                  implicit: bool, tolerance: float, iterations: int,
-                 positions: np.ndarray | None, torque: bool | None = None) -> StepResult:
+                 positions: np.ndarray | None, torque: bool | None = None,
+                 component_evaluations: np.ndarray | None = None) -> StepResult:
     """One compiled modal warping step over blocked modes (numba only).
 
     ``positions`` (n, 3): when given (the force nodes are all the nodes), it receives the
@@ -903,9 +914,13 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
     at every step (carrying the Newton matrices across steps was measured to cost more
     evaluations than it saves: ``rodsim.dynamics.WarpingStepper.step``). ``torque``:
     ``has_torque(loads)`` when known (found from ``loads`` otherwise).
+    ``component_evaluations`` (component_count,) int64: receives the force evaluations
+    each component took.
     """
     count = q.shape[0]
     out = np.empty((3, count))
+    if component_evaluations is None:
+        component_evaluations = np.empty(modes.component_count, dtype=np.int64)
     use_guess = guess is not None
     fuse = positions is not None
     evaluations, converged, written, jacobians = _STEPS[modes.data.shape[3]]((
@@ -913,5 +928,6 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
         modes.node_index, modes.lane_mode, modes.lane_component, loads,
         has_torque(loads) if torque is None else torque, coefficients, fixed,
         guess if use_guess else q, use_guess, implicit, tolerance, iterations, modes.rest,
-        positions if fuse else _NO_ROWS, fuse, modes.component_count, out, modes.local))
+        positions if fuse else _NO_ROWS, fuse, modes.component_count, out, modes.local,
+        component_evaluations))
     return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written)

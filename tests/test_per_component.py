@@ -197,3 +197,34 @@ def test_cli_modes_and_run_on_strands(hair, tmp_path, capsys):
         positions = h5["node/position"][()]
     assert positions.shape == (11, graph.node_count, 3) and np.isfinite(positions).all()
     assert np.abs(positions[-1] - positions[0]).max() > 1e-4  # the strands moved
+
+
+def test_regrouping_the_strands_into_blocks_leaves_the_result_unchanged(tmp_path):
+    """The stepper regroups the strands by how many force evaluations they took
+    (``ComponentStepper._review_layout``); each strand's Newton iterations are its own,
+    so the positions must be those of the fixed layout, bit for bit."""
+    from rodsim.commands.run import build_model
+    from rodsim.dynamics import make_stepper
+
+    # 24 strands (3 blocks of 8): every third one pushed hard at its tip, so that the
+    # strands need different numbers of force evaluations.
+    strands = [_strand(i % 4, 12) + np.array([0.3 * i, 0.0, 0.0]) for i in range(24)]
+    graph, config = _graph(tmp_path, strands, "many")
+    basis, _ = compute_modes(graph, config.modes)
+    tips = [12 * i + 11 for i in range(0, 24, 3)]
+    scenario_path = tmp_path / "push.yaml"
+    scenario_path.write_text(
+        "loads: {gravity: [0, -9.8, 0], point: [{nodes: " + str(tips) + ", force: "
+        "[0.0, 0.0, 2.0e-3]}]}\ndamping: {mass: 1.0}\n"
+        "time: {dt: 0.0333333333, steps: 20}\nmethod: modal_warping\n")
+    scenario = load_scenario(scenario_path)
+    regrouped = make_stepper("modal_warping", build_model(scenario, graph, basis))
+    fixed = make_stepper("modal_warping", build_model(scenario, graph, basis))
+    if regrouped._blocks is None:
+        pytest.skip("numba not installed: no blocks")
+    fixed._next_review = 10**9  # never reviewed
+    expected = _positions(fixed, 20)
+    got = _positions(regrouped, 20)
+    assert not np.array_equal(regrouped._order, np.arange(24))  # it did regroup
+    assert np.array_equal(fixed._order, np.arange(24))
+    np.testing.assert_array_equal(got, expected)
