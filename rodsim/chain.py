@@ -551,6 +551,7 @@ class ChainStepper:
         # Stand-ins of the same types for an absent matrix and positions (one compiled step).
         self._no_matrix = np.zeros((chain.tree_count, width, width))
         self._no_position = np.zeros((chain.node_count, 3))
+        self._no_acceleration = np.zeros(self.basis.mode_count)
         self.matrix_count = 0
         values = {"alpha_m": self.alpha_m, "alpha_f": self.alpha_f, "beta": self.beta,
                   "gamma": self.gamma, "mass_damping": self.damping.mass,
@@ -737,11 +738,12 @@ class ChainStepper:
         position0 = self._cache_value if state.q is self._cache_key else None
         q1, v1, a1, position, work, converged, inverse = self._advance(
             state.q, state.q_dot, state.q_ddot, state.solver_matrix, position0, state.time,
-            self.dt, 0)
+            self.dt, 0, state.previous_q_ddot)
         self.unconverged_steps += not converged
         self._cache_key, self._cache_value = q1, position
         return State(time=state.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
-                     work=state.work + work, solver_matrix=inverse)
+                     work=state.work + work, solver_matrix=inverse,
+                     previous_q_ddot=state.q_ddot)
 
     def _serve(self, entry) -> State:
         """Hand out a step of the block: its statistics count now, as one step's would."""
@@ -780,7 +782,8 @@ class ChainStepper:
             self._no_matrix if inverse is None else inverse, inverse is not None,
             self._no_position if position0 is None else position0, position0 is not None,
             self._work, size, states, inverses, positions, works, used, renewed, converged,
-            held)
+            held, self._no_acceleration if state.previous_q_ddot is None
+            else state.previous_q_ddot, state.previous_q_ddot is not None)
         if not converged[0]:
             self.iteration_count += int(used[0])
             self.matrix_count += int(renewed[0])
@@ -789,7 +792,8 @@ class ChainStepper:
             self.unconverged_steps += not ok
             self._cache_key, self._cache_value = q1, position
             return State(time=state.time + self.dt, q=q1, q_dot=v1, q_ddot=a1,
-                         work=state.work + work, solver_matrix=None)
+                         work=state.work + work, solver_matrix=None,
+                         previous_q_ddot=state.q_ddot)
         count -= not converged[count - 1]
         entries = []
         current = state
@@ -802,16 +806,18 @@ class ChainStepper:
         for i in range(count):
             after = State(time=current.time + self.dt, q=qs[i], q_dot=vs[i],
                           q_ddot=accelerations[i], work=current.work + works[i],
-                          solver_matrix=inverses[i] if held[i] else None)
+                          solver_matrix=inverses[i] if held[i] else None,
+                          previous_q_ddot=current.q_ddot)
             entries.append((current, after, positions[i], used[i], renewed[i]))
             current = after
         self._block, self._block_index, self._block_last = entries, 1, current
         return self._serve(entries[0])
 
-    def _advance(self, q, v, a, inverse, position0, time: float, dt: float, depth: int):
+    def _advance(self, q, v, a, inverse, position0, time: float, dt: float, depth: int,
+                 a_before: np.ndarray | None = None):
         """(q1, v1, a1, positions (N, 3), work J, converged, inverse Newton matrices) after
         ``dt`` from ``time``; ``inverse`` from the step before or None, ``position0`` the
-        positions at q or None."""
+        positions at q or None, ``a_before`` the acceleration a step before or None."""
         t_alpha = time + (1.0 - self.alpha_f) * dt
         force, moment, follower = self.loads(t_alpha)
         jump = time == 0.0 or depth > 0
@@ -827,7 +833,8 @@ class ChainStepper:
             moment, follower, self._has_follower, self._turning_loads, jump,
             self._no_matrix if inverse is None else inverse, inverse is not None,
             self._no_position if position0 is None else position0, position0 is not None,
-            self._work, out, inverse_out, position)
+            self._work, out, inverse_out, position,
+            self._no_acceleration if a_before is None else a_before, a_before is not None)
         self.iteration_count += used
         self.matrix_count += renewed
         if not renewed and inverse is None:

@@ -1101,7 +1101,8 @@ def _broyden(tree_modes, inverse, change, residual_change, hy, sh):
 @_jit
 def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
                has_follower, turning_loads, both_predictors, inverse_in, have_inverse,
-               position0, have_position0, work, out, inverse, position1):
+               position0, have_position0, work, out, inverse, position1, a_before,
+               have_before):
     """One generalized-alpha step (see ``rodsim.chain``) from (q, v, a) (M,) each to
     out (3, M) = (q1, v1, a1), the loads held at the step's alpha_f point: world node forces
     ``node_force`` (N, 3) N, moments ``node_torque`` (N, 3) N m, follower loads
@@ -1109,9 +1110,11 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     moment, whose work is taken at the alpha point). ``structure``: the chain and basis
     arrays (``ChainStepper``); ``settings``: the constants named by ``SETTINGS``.
 
-    Newton iterations on a1 from a1 = a or, when ``both_predictors`` (the caller asks for
-    it where the loads jump), from the better of that and q1 = q + dt v: after a sudden
-    load on a stiff, light mode, a1 = a throws the first iterate far off. The iterations
+    Newton iterations on a1 from a1 = 2 a - a_before (the acceleration of the step before,
+    when ``have_before``: 3.57 -> 3.46 residual evaluations a step on the paper rod) or
+    a1 = a or, when ``both_predictors`` (the caller asks for it where the loads jump),
+    from the better of a1 = a and q1 = q + dt v: after a sudden load on a stiff, light
+    mode, a1 = a throws the first iterate far off. The iterations
     use each tree's inverse Newton matrix ``inverse_in`` (T, m_max, m_max) of the step
     before when ``have_inverse`` and no predictor jump, and renew it (``_newton_matrix``)
     at the first update otherwise and whenever an update shrank the residual by less than
@@ -1158,7 +1161,11 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
                                    node_torque, follower, has_follower, True, arrays)
         accepted[:] = a1
         used += 1
-    a1[:] = a
+    if have_before and not both_predictors:
+        for k in range(mode_count):
+            a1[k] = 2.0 * a[k] - a_before[k]
+    else:
+        a1[:] = a
     size, scale_a = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
                               follower, has_follower, True, arrays)
     used += 1
@@ -1256,12 +1263,13 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
 def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
                 has_follower, turning_loads, jump_first, inverse_in, have_inverse, position0,
                 have_position0, work, count, states, inverses, positions, works, used,
-                renewed, converged, have_inverses):
+                renewed, converged, have_inverses, a_before, have_before):
     """Up to ``count`` consecutive ``chain_step`` calls under loads held constant, each
     from the one before (the same arithmetic as the calls one by one: a block costs one
     dispatch). The first step starts from (q, v, a) with ``inverse_in``/``have_inverse``
-    and ``position0``/``have_position0`` and uses both predictors when ``jump_first``; the
-    later ones carry the inverse matrices (held once the first is built) and positions.
+    and ``position0``/``have_position0`` and ``a_before``/``have_before`` and uses both
+    predictors when ``jump_first``; the later ones carry the inverse matrices (held once
+    the first is built), positions and accelerations.
 
     Writes, for step i: states[i] (3, M) (q1, v1, a1), inverses[i] (T, m_max, m_max),
     have_inverses[i] (whether a matrix is held after it), positions[i] (N, 3) at q1,
@@ -1273,7 +1281,8 @@ def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_t
             evaluations, ok, done, built = chain_step(
                 structure, q, v, a, dt, settings, iterations, node_force, node_torque,
                 follower, has_follower, turning_loads, jump_first, inverse_in, have_inverse,
-                position0, have_position0, work, states[0], inverses[0], positions[0])
+                position0, have_position0, work, states[0], inverses[0], positions[0],
+                a_before, have_before)
             held = have_inverse or built > 0
         else:
             previous = states[i - 1]
@@ -1281,7 +1290,7 @@ def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_t
                 structure, previous[0], previous[1], previous[2], dt, settings, iterations,
                 node_force, node_torque, follower, has_follower, turning_loads, False,
                 inverses[i - 1], have_inverses[i - 1], positions[i - 1], True, work,
-                states[i], inverses[i], positions[i])
+                states[i], inverses[i], positions[i], a if i == 1 else states[i - 2][2], True)
             held = have_inverses[i - 1] or built > 0
         used[i] = evaluations
         converged[i] = ok

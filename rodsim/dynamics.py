@@ -58,9 +58,11 @@ class State:
     ``linear_full`` (free_dof_count,) displacements (m, rad) and velocities. ``work`` (J):
     work of the loads since t = 0. ``force``: the generalized force of the last step (a
     warm start for the next) and ``previous_force`` the one before; ``q_ddot``: the
-    generalized-alpha acceleration (``linear_full`` and ``modal_chain``); ``solver_matrix``:
-    an iteration matrix carried to the next step (``modal_chain``: each tree's inverse
-    Newton matrix, (T, m, m)), so that a resumed run repeats the uninterrupted one.
+    generalized-alpha acceleration (``linear_full`` and ``modal_chain``) and
+    ``previous_q_ddot`` the one a step before (``modal_chain``'s predictor);
+    ``solver_matrix``: an iteration matrix carried to the next step (``modal_chain``: each
+    tree's inverse Newton matrix, (T, m, m)), so that a resumed run repeats the
+    uninterrupted one.
     """
 
     time: float
@@ -71,6 +73,7 @@ class State:
     q_ddot: np.ndarray | None = None
     previous_force: np.ndarray | None = None
     solver_matrix: np.ndarray | None = None
+    previous_q_ddot: np.ndarray | None = None
 
 
 @dataclass(frozen=True, eq=False)
