@@ -14,8 +14,9 @@ along -y, and a tip force P L^2 / (E I) = 1 along -y without gravity. Rows:
 - ``paper rod (rodsim)`` and ``paper rod (rodsim modal_chain)``: ``rodsim
   build/modes/run`` (modal_warping or modal_chain, 8 modes, dt = 1/30 s, positions
   every step, no rotations or energies stored) through the command line, timed by the
-  trajectory's ``wall_time_s`` (the stepping loop and the positions handed over each
-  step; the time spent storing them is excluded, as is MuJoCo's); skipped with the
+  trajectory's ``wall_time_s`` and ``cpu_time_s`` (the stepping loop and the positions
+  handed over each step; the time spent storing them is excluded, as is MuJoCo's);
+  skipped with the
   reason when ``rodsim run`` fails.
 
 The closing lines hold the must-show of issue 8: modal_chain against MuJoCo's flexcomp
@@ -313,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
                 stable = largest_stable_dt(paper, scenes["gravity"], **search)
                 rows.append(measure(peer, paper, scenes, references, dt=PAPER_DT,
                                     repeats=args.repeats, stable=stable,
-                                    note="wall from the trajectory's wall_time_s"))
+                                    note="wall and CPU: the trajectory's wall_time_s, cpu_time_s"))
             except (RuntimeError, KeyError, OSError) as error:
                 rows.append(Row(peer=peer, nodes=32, dt=PAPER_DT,
                                 note=f"not measured: {error}"))

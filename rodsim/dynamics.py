@@ -546,8 +546,9 @@ class Frame:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What ``simulate`` did: steps taken, frames stored, the loop's wall time (s, the sink
-    excluded), the final state, and the implicit solver's statistics."""
+    """What ``simulate`` did: steps taken, frames stored, the loop's wall time and the CPU
+    time of its thread (s, the sink excluded from both), the final state, and the implicit
+    solver's statistics."""
 
     steps: int
     frame_count: int
@@ -556,6 +557,7 @@ class RunResult:
     unconverged_steps: int = 0
     iterations_per_step: float = 0.0
     interrupted: bool = False
+    cpu_time_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -563,8 +565,8 @@ class Checkpoint:
     """What continues a run exactly where it stood after ``step`` steps: the stepper's
     ``state`` (q, q_dot, work, the force history of the Newton warm start, q_ddot) and the
     loop's running totals: ``start_energy`` (J) the divergence check compares with, the
-    solver statistics and the loop's wall time so far (s). Supports and load profiles are
-    functions of ``state.time``, so they need nothing more."""
+    solver statistics and the loop's wall and CPU (thread) time so far (s). Supports and
+    load profiles are functions of ``state.time``, so they need nothing more."""
 
     step: int
     state: State
@@ -572,6 +574,7 @@ class Checkpoint:
     unconverged_steps: int = 0
     iteration_count: int = 0
     wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
 
 
 ENERGY_NAMES = ("kinetic", "strain", "gravity", "work")
@@ -645,10 +648,11 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     if resume_from is not None:
         state, first_step = resume_from.state, resume_from.step + 1
         start_energy, prior_wall = resume_from.start_energy, resume_from.wall_time_s
+        prior_cpu = resume_from.cpu_time_s
     else:
-        first_step, prior_wall = 1, 0.0
+        first_step, prior_wall, prior_cpu = 1, 0.0, 0.0
         start_energy = stepper.kinetic_energy(state) + stepper.strain_energy(state)
-    sink_time = 0.0
+    sink_time = sink_cpu = 0.0  # the sink's (and checkpoints') share of the loop's times
     frame_count = 0
     # Load or compile the numba kernels before the clock starts (the first call of each):
     # a step's frame, and the start's, which no step reconstructed (a kernel of its own).
@@ -662,28 +666,31 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     if first_step > 1:
         bar.update(first_step - 1)
     watching = on_checkpoint is not None or stop_requested is not None
-    started = clock.perf_counter()
+    started, started_cpu = clock.perf_counter(), clock.thread_time()
     next_checkpoint = started + checkpoint_interval_s
 
     def store(current: State) -> None:
-        nonlocal sink_time, frame_count
+        nonlocal sink_time, sink_cpu, frame_count
         frame = _frame(stepper, current, fields, energy)
-        before = clock.perf_counter()
+        before, before_cpu = clock.perf_counter(), clock.thread_time()
         sink(frame)
         sink_time += clock.perf_counter() - before
+        sink_cpu += clock.thread_time() - before_cpu
         frame_count += 1
 
     def checkpoint(current: State, step: int) -> None:
-        nonlocal sink_time, next_checkpoint
-        before = clock.perf_counter()
+        nonlocal sink_time, sink_cpu, next_checkpoint
+        before, before_cpu = clock.perf_counter(), clock.thread_time()
         if on_checkpoint is not None:
             on_checkpoint(Checkpoint(
                 step=step, state=current, start_energy=start_energy,
                 unconverged_steps=stepper.unconverged_steps,
                 iteration_count=stepper.iteration_count,
-                wall_time_s=prior_wall + before - started - sink_time))
+                wall_time_s=prior_wall + before - started - sink_time,
+                cpu_time_s=prior_cpu + before_cpu - started_cpu - sink_cpu))
         after = clock.perf_counter()
         sink_time += after - before
+        sink_cpu += clock.thread_time() - before_cpu
         next_checkpoint = after + checkpoint_interval_s
 
     def fail(current: State, step: int, reason: str) -> None:
@@ -729,9 +736,11 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
         errstate.__exit__(None, None, None)
         bar.close()
     wall = prior_wall + clock.perf_counter() - started - sink_time
+    cpu = prior_cpu + clock.thread_time() - started_cpu - sink_cpu
     done = step if interrupted else steps
     iterations = stepper.iteration_count / done if done else 0.0
     return RunResult(steps=done, frame_count=frame_count, wall_time_s=wall, state=state,
                      unconverged_steps=stepper.unconverged_steps,
-                     iterations_per_step=iterations, interrupted=interrupted)
+                     iterations_per_step=iterations, interrupted=interrupted,
+                     cpu_time_s=cpu)
 

@@ -85,7 +85,7 @@ def stored(path: Path) -> tuple[dict, dict]:
 
 
 # What differs between two runs of the same inputs: when and how long.
-VOLATILE = {"created", "wall_time_s"}
+VOLATILE = {"created", "wall_time_s", "cpu_time_s"}
 
 
 def assert_same_run(first: Path, second: Path) -> None:

@@ -53,6 +53,9 @@ def test_trajectory_has_the_spec_layout(tmp_path, rod, method, capsys):
     assert attributes["mode_count"] == (0 if method == "linear_full" else 8)
     assert attributes["dt"] == pytest.approx(1 / 30) and attributes["complete"]
     assert attributes["wall_time_s"] > 0 and "graph_digest" in attributes
+    # The loop's thread time: one thread, so never more than its wall time (the clocks'
+    # resolution aside).
+    assert 0 < attributes["cpu_time_s"] <= attributes["wall_time_s"] + 1e-3
     np.testing.assert_allclose(trajectory.time, np.arange(11) * 0.1, atol=1e-12)
     assert trajectory.node_position.shape == (11, 32, 3)
     assert trajectory.node_rotation.shape == (11, 32, 3)

@@ -198,6 +198,7 @@ def main(args) -> int:
         "dt": time.dt, "steps": time.steps, "every": output.every,
         "graph_digest": graph.digest(), "modes_digest": sha256_file(args.modes),
         "scenario_text": scenario.text, "wall_time_s": float("nan"),
+        "cpu_time_s": float("nan"),
     }
     resume = None
     if getattr(args, "resume", False):
@@ -236,7 +237,8 @@ def main(args) -> int:
         except KeyboardInterrupt:  # a second signal: the last periodic checkpoint stays
             writer.keep_partial("interrupted")
             raise
-        writer.set_attributes(wall_time_s=result.wall_time_s, steps_done=result.steps,
+        writer.set_attributes(wall_time_s=result.wall_time_s, cpu_time_s=result.cpu_time_s,
+                              steps_done=result.steps,
                               unconverged_steps=result.unconverged_steps,
                               iterations_per_step=result.iterations_per_step)
         if result.interrupted:

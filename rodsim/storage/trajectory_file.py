@@ -8,7 +8,8 @@ Layout (schema 1)::
     /node/velocity      (T, N, 3) float64  m/s (only when the scenario stores it)
     /energy/<name>      (T,) float64  J: kinetic, strain, gravity, work, ...
     root attrs          kind="trajectory", schema_version, method, mode_count, dt, steps,
-                        wall_time_s (time-stepping loop only), complete (bool), status,
+                        wall_time_s and cpu_time_s (the time-stepping loop only: wall
+                        time and its thread's CPU time), complete (bool), status,
                         graph_digest, modes_digest, scenario_text, rodsim_version, created
 
 Frames are appended as the run goes (datasets grow along T), into a partial file
@@ -20,7 +21,9 @@ Checkpoints (``rodsim run --resume``)::
 
     /checkpoint/slot<k>        k = 0, 1, written in turn; attrs sequence, frame_count,
                                digest (sha256 of the slot's datasets, frame_count, sequence)
-        step, start_energy, unconverged_steps, iteration_count, wall_time_s   scalars
+        step, start_energy, unconverged_steps, iteration_count, wall_time_s,
+        cpu_time_s             scalars (cpu_time_s absent in checkpoints written before
+                               it was added: read as NaN)
         state/<field>          the ``dynamics.State`` fields (absent where None)
 
 A checkpoint is written after the frames of its step, every few seconds and when a run
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,7 +59,8 @@ SCHEMA_VERSION = 1
 MADE_BY = "rodsim run"
 PARTIAL_SUFFIX = ".partial"
 CHECKPOINT_SCALARS = ("step", "start_energy", "unconverged_steps", "iteration_count",
-                      "wall_time_s")
+                      "wall_time_s", "cpu_time_s")
+OPTIONAL_SCALARS = ("cpu_time_s",)  # added later: a checkpoint without it still resumes
 # Root attributes that must match for a run to be continued by --resume.
 RESUME_KEYS = ("method", "dt", "steps", "every", "graph_digest", "modes_digest",
                "scenario_text")
@@ -309,7 +314,8 @@ def _read_slot(group, frame_limit: int):
     from rodsim.dynamics import Checkpoint, State
 
     try:
-        arrays = {name: group[name][()] for name in CHECKPOINT_SCALARS}
+        arrays = {name: group[name][()] for name in CHECKPOINT_SCALARS
+                  if name in group or name not in OPTIONAL_SCALARS}
         arrays.update({f"state/{name}": data[()] for name, data in group["state"].items()})
         sequence, frame_count = int(group.attrs["sequence"]), int(group.attrs["frame_count"])
         digest = str(group.attrs["digest"])
@@ -327,7 +333,8 @@ def _read_slot(group, frame_limit: int):
             start_energy=float(arrays["start_energy"]),
             unconverged_steps=int(arrays["unconverged_steps"]),
             iteration_count=int(arrays["iteration_count"]),
-            wall_time_s=float(arrays["wall_time_s"]))
+            wall_time_s=float(arrays["wall_time_s"]),
+            cpu_time_s=float(arrays.get("cpu_time_s", math.nan)))
     except TypeError:  # a field this rodsim's State does not know
         return None
     return sequence, frame_count, checkpoint
