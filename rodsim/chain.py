@@ -80,7 +80,9 @@ METHOD = "modal_chain"
 MAX_TREE_EDGES = 1000  # dense joint-space eigenproblem per tree: (3 E)^2 memory, (3 E)^3 time
 _DEGENERATE = 1e-6  # relative eigenvalue gap below which two modes are one degenerate pair
 _RITZ_DROP = 1e-6  # static shapes already in the span of the modes (relative M-norm)
-REFRESH = 0.05  # renew the Newton matrix when an iteration shrinks the residual less
+REFRESH = 0.1  # renew the Newton matrix when an iteration shrinks the residual less than
+# tenfold (a renewal costs ~20 residuals; paper rod, 10 s at dt = 1/30: 0.057 renewals and
+# 3.64 residuals a step, 5% faster than 20-fold: 0.093 and 3.49)
 MAX_TURN = 0.5  # rad: the largest joint turn of one Newton update
 MAX_SPLIT = 4  # a step that does not converge is split in halves down to dt / 2^MAX_SPLIT
 BLOCK_STEPS = 32  # steps computed ahead in one compiled call (constant loads)

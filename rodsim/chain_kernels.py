@@ -1119,8 +1119,9 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     before when ``have_inverse`` and no predictor jump, and renew it (``_newton_matrix``)
     at the first update otherwise and whenever an update shrank the residual by less than
     the factor ``refresh``; each accepted update corrects it by Broyden's rank-one secant
-    update (measured on the paper rod at dt = 1/30: 3.6 residual evaluations and 0.1
-    matrices per step over the first 10 s, against 3.05 and 1.02 renewing it every step);
+    update (measured on the paper rod at dt = 1/30 over the first 10 s: 3.64 residual
+    evaluations and 0.057 matrices per step with ``chain.REFRESH`` and the extrapolated
+    predictor, against 3.05 and 1.02 renewing it every step);
     ``inverse`` receives the one last used (the next step's ``inverse_in``). An update
     that would turn a joint by more than ``max_turn`` rad is shortened to that, and one
     that does not lower the residual is halved (up to 4 times; the matrix is renewed
