@@ -547,8 +547,8 @@ class Frame:
 @dataclass(frozen=True)
 class RunResult:
     """What ``simulate`` did: steps taken, frames stored, the loop's wall time and the CPU
-    time of its thread (s, the sink excluded from both), the final state, and the implicit
-    solver's statistics."""
+    time of its thread (s, less the sink's wall time for both), the final state, and the
+    implicit solver's statistics."""
 
     steps: int
     frame_count: int
@@ -652,7 +652,7 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     else:
         first_step, prior_wall, prior_cpu = 1, 0.0, 0.0
         start_energy = stepper.kinetic_energy(state) + stepper.strain_energy(state)
-    sink_time = sink_cpu = 0.0  # the sink's (and checkpoints') share of the loop's times
+    sink_time = 0.0  # the sink's (and checkpoints') share of the loop's wall time
     frame_count = 0
     # Load or compile the numba kernels before the clock starts (the first call of each):
     # a step's frame, and the start's, which no step reconstructed (a kernel of its own).
@@ -670,27 +670,25 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
     next_checkpoint = started + checkpoint_interval_s
 
     def store(current: State) -> None:
-        nonlocal sink_time, sink_cpu, frame_count
+        nonlocal sink_time, frame_count
         frame = _frame(stepper, current, fields, energy)
-        before, before_cpu = clock.perf_counter(), clock.thread_time()
+        before = clock.perf_counter()
         sink(frame)
         sink_time += clock.perf_counter() - before
-        sink_cpu += clock.thread_time() - before_cpu
         frame_count += 1
 
     def checkpoint(current: State, step: int) -> None:
-        nonlocal sink_time, sink_cpu, next_checkpoint
-        before, before_cpu = clock.perf_counter(), clock.thread_time()
+        nonlocal sink_time, next_checkpoint
+        before = clock.perf_counter()
         if on_checkpoint is not None:
             on_checkpoint(Checkpoint(
                 step=step, state=current, start_energy=start_energy,
                 unconverged_steps=stepper.unconverged_steps,
                 iteration_count=stepper.iteration_count,
                 wall_time_s=prior_wall + before - started - sink_time,
-                cpu_time_s=prior_cpu + before_cpu - started_cpu - sink_cpu))
+                cpu_time_s=prior_cpu + clock.thread_time() - started_cpu - sink_time))
         after = clock.perf_counter()
         sink_time += after - before
-        sink_cpu += clock.thread_time() - before_cpu
         next_checkpoint = after + checkpoint_interval_s
 
     def fail(current: State, step: int, reason: str) -> None:
@@ -736,7 +734,10 @@ def simulate(stepper, state: State, *, steps: int, every: int = 1,
         errstate.__exit__(None, None, None)
         bar.close()
     wall = prior_wall + clock.perf_counter() - started - sink_time
-    cpu = prior_cpu + clock.thread_time() - started_cpu - sink_cpu
+    # The sink's share is taken off the CPU time by its wall time: a thread CPU clock
+    # reading costs ~0.7 us here (a system call), two a frame were 4% of the paper rod's
+    # step. It reads low only by any time the sink waited for a core.
+    cpu = prior_cpu + clock.thread_time() - started_cpu - sink_time
     done = step if interrupted else steps
     iterations = stepper.iteration_count / done if done else 0.0
     return RunResult(steps=done, frame_count=frame_count, wall_time_s=wall, state=state,

@@ -9,7 +9,8 @@ Layout (schema 1)::
     /energy/<name>      (T,) float64  J: kinetic, strain, gravity, work, ...
     root attrs          kind="trajectory", schema_version, method, mode_count, dt, steps,
                         wall_time_s and cpu_time_s (the time-stepping loop only: wall
-                        time and its thread's CPU time), complete (bool), status,
+                        time and its thread's CPU time, each less the time spent
+                        storing frames), complete (bool), status,
                         graph_digest, modes_digest, scenario_text, rodsim_version, created
 
 Frames are appended as the run goes (datasets grow along T), into a partial file
