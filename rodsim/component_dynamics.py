@@ -6,7 +6,10 @@ modes: mode c m + k belongs to component c, and node i only has shapes in its
 component's modes, so no dense (K, N, 6) array of all K = m x components modes is ever
 made. With numba a step is one compiled call over node blocks that hold one component
 each (``rodsim.warp_blocks``), Newton's m x m systems solved component by component;
-without numba a vectorized numpy version of the same step runs.
+without numba a vectorized numpy version of the same step runs. A block iterates as long
+as its slowest strand, so the stepper regroups the strands by how many force evaluations
+they took lately (``ComponentStepper._review_layout``); each strand's iterations being
+its own, that changes the time only.
 """
 
 from __future__ import annotations

@@ -14,8 +14,10 @@ A block has ``LANES`` = 8 lanes of consecutive slots, each holding nodes of one 
 (``BLOCK`` = 128 nodes, 16 a lane, for a global basis; 8 x 32 = 256 for hair, one strand a
 lane). The elementwise work runs over the whole block; only the sums (force, Jacobian)
 and amplitudes go lane by lane where a block's lanes belong to different components
-("uniform" blocks of one component sum over the whole block). Blocks of single 32-node
-strands cost ~50 ns per node and pass, lanes ~30 (the mohawk, 71,296 nodes).
+("uniform" blocks of one component sum over the whole block). On the mohawk (71,296
+nodes in lanes of one strand, 8 modes, float32 data) a force pass costs ~11 ns a node
+with a block's data in the cache and 14-22 ns streamed from memory; the Jacobian adds
+~12-18 ns (``pipelines/bench_scale.py``).
 
 One compiled pass (``_block_pass``) does, for the nodes of a block set and modal
 amplitudes q, what a step needs from them, sharing w_i = Psi_i q and the rotation
