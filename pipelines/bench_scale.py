@@ -5,8 +5,8 @@
   configs/scenarios/koala/gravity.yaml (10 s at dt = 1/30, every node every step) and
   ``rodsim render``, each stage's wall time and the total against the 3-minute budget;
 - the TressFX mohawk (2,228 strands, 71,296 nodes; configs/structures/mohawk.yaml, 8 modes
-  per strand): build, per-strand modes, the 10 s gravity run; steps/s of the stepping
-  loop (the trajectory's ``wall_time_s``) against 100 steps/s.
+  per strand): build, per-strand modes, the 10 s gravity run (three times: the median);
+  steps/s of the stepping loop (the trajectory's ``wall_time_s``) against 100 steps/s.
 
 Every stage is a fresh process, as ``make`` runs them, so imports and numba's cache loads
 count. Outputs go to a scratch folder (``--out``), not to outputs/runs.
@@ -61,7 +61,10 @@ def _run_rate(trajectory: Path) -> tuple[float, float, float]:
         return steps / wall, float(h5.attrs["iterations_per_step"]), wall
 
 
-def structure(name: str, mesh: str, scenario: str, folder: Path, *, render: bool) -> dict:
+def structure(name: str, mesh: str, scenario: str, folder: Path, *, render: bool,
+              run_repeats: int = 1) -> dict:
+    """Each stage once, the run ``run_repeats`` times (the median stepping rate: the
+    machine is shared, and one run of a few seconds varied by 20%)."""
     folder.mkdir(parents=True, exist_ok=True)
     graph, modes = folder / f"{name}_graph.h5", folder / f"{name}_modes.h5"
     trajectory, video = folder / f"{name}_run.h5", folder / f"{name}.mp4"
@@ -71,9 +74,15 @@ def structure(name: str, mesh: str, scenario: str, folder: Path, *, render: bool
     row["modes_s"], text = _stage("modes", ["modes", str(graph), "--config", config, "-o",
                                             str(modes), "--force"])
     row["modes_report"] = text.splitlines()[0] if text else ""
-    row["run_s"], _ = _stage("run", ["run", scenario, "--graph", str(graph), "--modes",
-                                     str(modes), "-o", str(trajectory)])
-    row["steps_per_second"], row["evaluations_per_step"], loop_s = _run_rate(trajectory)
+    runs = []
+    for _ in range(run_repeats):
+        wall, _ = _stage("run", ["run", scenario, "--graph", str(graph), "--modes",
+                                 str(modes), "-o", str(trajectory)])
+        runs.append((*_run_rate(trajectory), wall, CPU_S.pop("run")))
+    runs.sort()
+    rate, evaluations, loop_s, row["run_s"], CPU_S["run"] = runs[len(runs) // 2]
+    row["steps_per_second"], row["evaluations_per_step"] = rate, evaluations
+    row["steps_per_second_runs"] = " ".join(f"{run[0]:.1f}" for run in runs)
     row["run_outside_loop_s"] = row["run_s"] - loop_s  # start-up, frames written, exit
     row["render_s"] = 0.0
     if render:
@@ -102,7 +111,8 @@ def main() -> int:
                               "configs/scenarios/koala/gravity.yaml", args.out,
                               render=not args.skip_render))
     mohawk = structure("mohawk", "configs/meshes/hair/tressfx_ratboy_mohawk_v4.polyline.obj",
-                       "configs/scenarios/mohawk/gravity.yaml", args.out, render=False)
+                       "configs/scenarios/mohawk/gravity.yaml", args.out, render=False,
+                       run_repeats=3)
     rows.append(mohawk)
     print("stage wall times through the CLI (s; fresh processes, modes recomputed)")
     for row in rows:
@@ -121,8 +131,9 @@ def main() -> int:
               f"CPU) <= {BUDGET_S:.0f} s: {koala['total_s'] <= BUDGET_S}"
               + ("" if not args.skip_render else " (no render)"))
     rate = mohawk["steps_per_second"]
-    print(f"mohawk {mohawk['evaluations_per_step']:.2f} force evaluations per step: "
-          f"{rate:.1f} steps/s (target >= {TARGET_STEPS_PER_S:.0f}): "
+    print(f"mohawk {mohawk['evaluations_per_step']:.2f} force evaluations per step (the most "
+          f"a block took): {rate:.1f} steps/s, the median of runs at "
+          f"{mohawk['steps_per_second_runs']} (target >= {TARGET_STEPS_PER_S:.0f}): "
           f"{'PASS' if rate >= TARGET_STEPS_PER_S else 'FAIL'}")
     with (args.out / "scale.csv").open("w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
