@@ -199,19 +199,24 @@ def test_cli_modes_and_run_on_strands(hair, tmp_path, capsys):
     assert np.abs(positions[-1] - positions[0]).max() > 1e-4  # the strands moved
 
 
-def test_regrouping_the_strands_into_blocks_leaves_the_result_unchanged(tmp_path):
+@pytest.mark.parametrize("lengths", [(12,) * 24, (12, 40, 5) * 8],
+                         ids=["equal strands", "strands of 1 and 2 lanes"])
+def test_regrouping_the_strands_into_blocks_leaves_the_result_unchanged(tmp_path, lengths):
     """The stepper regroups the strands by how many force evaluations they took
     (``ComponentStepper._review_layout``); each strand's Newton iterations are its own,
-    so the positions must be those of the fixed layout, bit for bit."""
+    so the positions must be those of the fixed layout, bit for bit (also where strands
+    longer than a lane's 32 nodes take two lanes)."""
     from rodsim.commands.run import build_model
     from rodsim.dynamics import make_stepper
 
-    # 24 strands (3 blocks of 8): every third one pushed hard at its tip, so that the
-    # strands need different numbers of force evaluations.
-    strands = [_strand(i % 4, 12) + np.array([0.3 * i, 0.0, 0.0]) for i in range(24)]
+    # 24 strands (3 or more blocks of 8 lanes): every third one pushed hard at its tip,
+    # so that the strands need different numbers of force evaluations.
+    strands = [_strand(i % 4, n) + np.array([0.3 * i, 0.0, 0.0])
+               for i, n in enumerate(lengths)]
     graph, config = _graph(tmp_path, strands, "many")
     basis, _ = compute_modes(graph, config.modes)
-    tips = [12 * i + 11 for i in range(0, 24, 3)]
+    ends = np.cumsum(lengths) - 1
+    tips = [int(ends[i]) for i in range(0, 24, 3)]
     scenario_path = tmp_path / "push.yaml"
     scenario_path.write_text(
         "loads: {gravity: [0, -9.8, 0], point: [{nodes: " + str(tips) + ", force: "
