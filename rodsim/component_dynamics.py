@@ -9,7 +9,7 @@ each (``rodsim.warp_blocks``), Newton's m x m systems solved component by compon
 without numba a vectorized numpy version of the same step runs. A block iterates as long
 as its slowest strand, so the stepper regroups the strands by how many force evaluations
 they took lately (``ComponentStepper._review_layout``); each strand's iterations being
-its own, that changes the time only.
+its own, that changes the time, and the result only at rounding level.
 """
 
 from __future__ import annotations
@@ -132,8 +132,9 @@ class ComponentStepper:
         """Regroup the components by how many force evaluations they took lately, when
         that would cut the evaluations of the blocks (each iterates as long as its slowest
         component) by a tenth: the hair strands that swing hardest then share blocks
-        (mohawk: blocks took 3.45 evaluations a step on average for 2.34 a strand). The
-        result does not depend on the grouping (``warp_blocks._newton``), only the time.
+        (mohawk: blocks took 3.45 evaluations a step on average for 2.34 a strand). Each
+        strand iterates on its own (``warp_blocks._newton``), so the grouping changes the
+        time; the result only at rounding level (tests/test_per_component.py).
         Reviewed after 2, 4, 8, ... steps, then every 64."""
         evaluations = np.empty(self._component_evaluations.size)
         evaluations[self._order] = self._component_evaluations

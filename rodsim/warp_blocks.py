@@ -666,8 +666,8 @@ if HAVE_NUMBA:
                 else:
                     # Renew this component's matrix at the next evaluation where its
                     # residual stalls (shrinks by less than 10x): each component on its
-                    # own, so that which components share a block changes the time, never
-                    # the result.
+                    # own, so that which components share a block changes the time, not
+                    # the iterates.
                     stalled[component] = size2 > 0.01 * distance[component]
                     distance[component] = size2
             if remaining == 0:

@@ -204,8 +204,11 @@ def test_cli_modes_and_run_on_strands(hair, tmp_path, capsys):
 def test_regrouping_the_strands_into_blocks_leaves_the_result_unchanged(tmp_path, lengths):
     """The stepper regroups the strands by how many force evaluations they took
     (``ComponentStepper._review_layout``); each strand's Newton iterations are its own,
-    so the positions must be those of the fixed layout, bit for bit (also where strands
-    longer than a lane's 32 nodes take two lanes)."""
+    so the positions must be those of the fixed layout (also where strands longer than a
+    lane's 32 nodes take two lanes): bit for bit with the kernels loaded from numba's
+    cache; freshly compiled in the same process they differed once by 3e-16 m (1e-13
+    relative), hence rtol 1e-12. A propagator left in the old order fails it by 139%
+    (tried as a mutation)."""
     from rodsim.commands.run import build_model
     from rodsim.dynamics import make_stepper
 
@@ -232,4 +235,4 @@ def test_regrouping_the_strands_into_blocks_leaves_the_result_unchanged(tmp_path
     got = _positions(regrouped, 20)
     assert not np.array_equal(regrouped._order, np.arange(24))  # it did regroup
     assert np.array_equal(fixed._order, np.arange(24))
-    np.testing.assert_array_equal(got, expected)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=0)
