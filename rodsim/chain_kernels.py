@@ -230,6 +230,41 @@ def pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_mod
 
 
 @_jit
+def _link_motion(joint_map, joint_base, hx, hy, hz, rx, ry, rz, ax, ay, az, p, e, omega, alpha):
+    """The world angular velocity and acceleration of link e (ox, oy, oz, lx, ly, lz), also
+    written to omega[e], alpha[e] (E, 3): its joint's rates r and accelerations a through
+    the joint map and base (9-tuples; h the rate-squared term ``_djl``), plus its parent
+    p's (p >= 0, already written: parents come first)."""
+    a_, b_ = joint_map, joint_base
+    wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
+    wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
+    wz = a_[6] * rx + a_[7] * ry + a_[8] * rz
+    bx = b_[0] * hx + b_[1] * hy + b_[2] * hz + a_[0] * ax + a_[1] * ay + a_[2] * az
+    by = b_[3] * hx + b_[4] * hy + b_[5] * hz + a_[3] * ax + a_[4] * ay + a_[5] * az
+    bz = b_[6] * hx + b_[7] * hy + b_[8] * hz + a_[6] * ax + a_[7] * ay + a_[8] * az
+    if p >= 0:
+        cx, cy, cz = _cross3(omega[p, 0], omega[p, 1], omega[p, 2], wx, wy, wz)
+        ox, oy, oz = omega[p, 0] + wx, omega[p, 1] + wy, omega[p, 2] + wz
+        lx, ly, lz = alpha[p, 0] + cx + bx, alpha[p, 1] + cy + by, alpha[p, 2] + cz + bz
+    else:
+        ox, oy, oz, lx, ly, lz = wx, wy, wz, bx, by, bz
+    omega[e, 0], omega[e, 1], omega[e, 2] = ox, oy, oz
+    alpha[e, 0], alpha[e, 1], alpha[e, 2] = lx, ly, lz
+    return ox, oy, oz, lx, ly, lz
+
+
+@_jit
+def _point_motion(ox, oy, oz, lx, ly, lz, dx, dy, dz):
+    """Velocity and the two acceleration terms of the offset d (world) on a link turning at
+    omega o with angular acceleration l, relative to the link's start: o x d, l x d and
+    o x (o x d) (kept apart: the callers add them in their own order)."""
+    ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
+    uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
+    gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+    return ux, uy, uz, gx, gy, gz, uux, uuy, uuz
+
+
+@_jit
 def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, joint_base,
            joint_map, rotation, coefficient, rate, direction, node_velocity, frame_velocity,
            node_acceleration, frame_acceleration):
@@ -252,30 +287,15 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
             tx, ty, tz = _djl(rotation[e, 0], rotation[e, 1], rotation[e, 2], coefficient[e, 1],
                               coefficient[e, 2], coefficient[e, 3], coefficient[e, 4], rx, ry,
                               rz, rx, ry, rz)
-            a_, b_ = _load(joint_map, e), _load(joint_base, e)
-            wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
-            wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
-            wz = a_[6] * rx + a_[7] * ry + a_[8] * rz
-            bx = b_[0] * tx + b_[1] * ty + b_[2] * tz + a_[0] * ax + a_[1] * ay + a_[2] * az
-            by = b_[3] * tx + b_[4] * ty + b_[5] * tz + a_[3] * ax + a_[4] * ay + a_[5] * az
-            bz = b_[6] * tx + b_[7] * ty + b_[8] * tz + a_[6] * ax + a_[7] * ay + a_[8] * az
-            p = parent[e]
-            if p >= 0:
-                cx, cy, cz = _cross3(omega[p, 0], omega[p, 1], omega[p, 2], wx, wy, wz)
-                ox, oy, oz = omega[p, 0] + wx, omega[p, 1] + wy, omega[p, 2] + wz
-                lx, ly, lz = alpha[p, 0] + cx + bx, alpha[p, 1] + cy + by, alpha[p, 2] + cz + bz
-            else:
-                ox, oy, oz, lx, ly, lz = wx, wy, wz, bx, by, bz
-            omega[e, 0], omega[e, 1], omega[e, 2] = ox, oy, oz
-            alpha[e, 0], alpha[e, 1], alpha[e, 2] = lx, ly, lz
+            ox, oy, oz, lx, ly, lz = _link_motion(
+                _load(joint_map, e), _load(joint_base, e), tx, ty, tz, rx, ry, rz, ax, ay, az,
+                parent[e], e, omega, alpha)
             s, t = start[e], end[e]
             for point in range(3):  # the link's end (its arm), then its y and z axes
                 scale = length[e] if point == 0 else 1.0
-                dx, dy, dz = (scale * frame[e, 0, point], scale * frame[e, 1, point],
-                              scale * frame[e, 2, point])
-                ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
-                uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
-                gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+                ux, uy, uz, gx, gy, gz, uux, uuy, uuz = _point_motion(
+                    ox, oy, oz, lx, ly, lz, scale * frame[e, 0, point],
+                    scale * frame[e, 1, point], scale * frame[e, 2, point])
                 if point == 0:
                     node_velocity[t, 0] = node_velocity[s, 0] + ux
                     node_velocity[t, 1] = node_velocity[s, 1] + uy
@@ -367,25 +387,11 @@ def _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, 
             position[t, 2] = position[s, 2] + le * turn[6]
             # ``motion``
             hx, hy, hz = _djl(tx, ty, tz, co[1], co[2], co[3], co[4], rx, ry, rz, rx, ry, rz)
-            wx = a_[0] * rx + a_[1] * ry + a_[2] * rz  # the joint's world angular velocity
-            wy = a_[3] * rx + a_[4] * ry + a_[5] * rz
-            wz = a_[6] * rx + a_[7] * ry + a_[8] * rz
-            bx = b_[0] * hx + b_[1] * hy + b_[2] * hz + a_[0] * ax + a_[1] * ay + a_[2] * az
-            by = b_[3] * hx + b_[4] * hy + b_[5] * hz + a_[3] * ax + a_[4] * ay + a_[5] * az
-            bz = b_[6] * hx + b_[7] * hy + b_[8] * hz + a_[6] * ax + a_[7] * ay + a_[8] * az
-            if p >= 0:
-                cx, cy, cz = _cross3(omega[p, 0], omega[p, 1], omega[p, 2], wx, wy, wz)
-                ox, oy, oz = omega[p, 0] + wx, omega[p, 1] + wy, omega[p, 2] + wz
-                lx, ly, lz = alpha[p, 0] + cx + bx, alpha[p, 1] + cy + by, alpha[p, 2] + cz + bz
-            else:
-                ox, oy, oz, lx, ly, lz = wx, wy, wz, bx, by, bz
-            omega[e, 0], omega[e, 1], omega[e, 2] = ox, oy, oz
-            alpha[e, 0], alpha[e, 1], alpha[e, 2] = lx, ly, lz
+            ox, oy, oz, lx, ly, lz = _link_motion(a_, b_, hx, hy, hz, rx, ry, rz, ax, ay, az,
+                                                  p, e, omega, alpha)
             # the link's end (its arm), then its y and z axes
-            dx, dy, dz = le * turn[0], le * turn[3], le * turn[6]
-            ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
-            uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
-            gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+            ux, uy, uz, gx, gy, gz, uux, uuy, uuz = _point_motion(
+                ox, oy, oz, lx, ly, lz, le * turn[0], le * turn[3], le * turn[6])
             node_velocity[t, 0] = node_velocity[s, 0] + ux
             node_velocity[t, 1] = node_velocity[s, 1] + uy
             node_velocity[t, 2] = node_velocity[s, 2] + uz
@@ -393,10 +399,8 @@ def _pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, 
             node_acceleration[t, 1] = node_acceleration[s, 1] + gy + uuy
             node_acceleration[t, 2] = node_acceleration[s, 2] + gz + uuz
             for axis in range(2):
-                dx, dy, dz = turn[axis + 1], turn[axis + 4], turn[axis + 7]
-                ux, uy, uz = _cross3(ox, oy, oz, dx, dy, dz)
-                uux, uuy, uuz = _cross3(ox, oy, oz, ux, uy, uz)
-                gx, gy, gz = _cross3(lx, ly, lz, dx, dy, dz)
+                ux, uy, uz, gx, gy, gz, uux, uuy, uuz = _point_motion(
+                    ox, oy, oz, lx, ly, lz, turn[axis + 1], turn[axis + 4], turn[axis + 7])
                 frame_velocity[e, axis, 0] = ux
                 frame_velocity[e, axis, 1] = uy
                 frame_velocity[e, axis, 2] = uz
