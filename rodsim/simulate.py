@@ -68,12 +68,35 @@ class Checkpoint:
 ENERGY_NAMES = ("kinetic", "strain", "gravity", "work")
 
 
-def _frame(stepper: Stepper, state: State, fields: tuple[str, ...], with_energy: bool) -> Frame:
-    """Reconstruct only what is stored, in world axes."""
+class _Gravity:
+    """The gravity potential of a stored frame, -s(t) (F . (x - x0) + M . w) with F and M
+    the consistent load's forces and moments (N, N m) and s(t) its profile: two dot
+    products a frame (3 N long), and the rotations only when the load has moments (the
+    chain's has none)."""
+
+    def __init__(self, stepper: Stepper) -> None:
+        forcing: Forcing = stepper.forcing
+        load = np.asarray(forcing.gravity_load, dtype=np.float64)
+        self.profile = forcing.gravity_profile
+        self.forces = np.ascontiguousarray(load[:, :3]).ravel()
+        self.at_rest = float(self.forces @ np.asarray(stepper.rest, dtype=np.float64).ravel())
+        self.moments = np.ascontiguousarray(load[:, 3:]).ravel() if np.any(load[:, 3:]) else None
+
+    def potential(self, time: float, positions: np.ndarray, rotations) -> float:
+        work = float(self.forces @ positions.ravel()) - self.at_rest
+        if self.moments is not None:
+            work += float(self.moments @ rotations.ravel())
+        return -self.profile.value(time) * work
+
+
+def _frame(stepper: Stepper, state: State, fields: tuple[str, ...],
+           gravity: _Gravity | None) -> Frame:
+    """Reconstruct only what is stored, in world axes; energies when ``gravity`` is given."""
     forcing: Forcing = stepper.forcing
     positions, velocities = stepper.positions_and_velocities(
         state, with_velocity="velocity" in fields)
-    rotations = stepper.rotations(state) if ("rotation" in fields or with_energy) else None
+    with_rotation = "rotation" in fields or (gravity is not None and gravity.moments is not None)
+    rotations = stepper.rotations(state) if with_rotation else None
     if forcing.motion is not None:
         from rodsim.scene.supports import world_rotation_vectors
 
@@ -89,13 +112,11 @@ def _frame(stepper: Stepper, state: State, fields: tuple[str, ...], with_energy:
     if "velocity" in fields:
         arrays["velocity"] = velocities
     energy = {}
-    if with_energy:
-        load = forcing.gravity_profile.value(state.time) * forcing.gravity_load
-        gravity = -(np.sum(load[:, :3] * (positions - stepper.rest))
-                    + np.sum(load[:, 3:] * rotations))
+    if gravity is not None:
         energy = {"kinetic": stepper.kinetic_energy(state),
                   "strain": stepper.strain_energy(state),
-                  "gravity": float(gravity), "work": state.work}
+                  "gravity": gravity.potential(state.time, positions, rotations),
+                  "work": state.work}
     return Frame(time=state.time, arrays=arrays, energy=energy)
 
 
@@ -142,10 +163,13 @@ def simulate(stepper: Stepper, state: State, *, steps: int, every: int = 1,
         start_energy = stepper.kinetic_energy(state) + stepper.strain_energy(state)
     sink_time = 0.0  # the sink's (and checkpoints') share of the loop's wall time
     frame_count = 0
+    gravity = _Gravity(stepper) if energy else None
+    if plan := getattr(stepper, "plan_output", None):  # what the frames will need
+        plan(every=every, rotations="rotation" in fields, energy=energy)
     # Load or compile the numba kernels before the clock starts (the first call of each):
     # a step's frame, and the start's, which no step reconstructed (a kernel of its own).
-    _frame(stepper, stepper.step(state), fields, energy)
-    _frame(stepper, state, fields, energy)
+    _frame(stepper, stepper.step(state), fields, gravity)
+    _frame(stepper, state, fields, gravity)
     stepper.iteration_count = resume_from.iteration_count if resume_from else 0
     stepper.unconverged_steps = resume_from.unconverged_steps if resume_from else 0
     if plan := getattr(stepper, "plan_steps", None):  # no steps computed ahead past the end
@@ -159,7 +183,7 @@ def simulate(stepper: Stepper, state: State, *, steps: int, every: int = 1,
 
     def store(current: State) -> None:
         nonlocal sink_time, frame_count
-        frame = _frame(stepper, current, fields, energy)
+        frame = _frame(stepper, current, fields, gravity)
         before = clock.perf_counter()
         sink(frame)
         sink_time += clock.perf_counter() - before

@@ -55,12 +55,13 @@ def paper(tmp_path_factory):
     return graph, _dense_modes(graph, 8)
 
 
-def _run(tmp_path, graph, basis, text, *, fields=("position", "velocity"), every=None,
+def _run(tmp_path, graph, basis, text, *, fields=("position", "velocity"), every=None, kernels=None,
          name="scenario.yaml"):
     path = tmp_path / name
     path.write_text(textwrap.dedent(text))
     scenario = load_scenario(path)
-    stepper = make_stepper(scenario.method, build_model(scenario, graph, basis))
+    stepper = make_stepper(scenario.method, build_model(scenario, graph, basis),
+                           kernels=kernels)
     state = stepper.initial_state(initial_velocity(scenario, graph))
     frames = []
     result = simulate(stepper, state, steps=scenario.time.steps,
@@ -314,15 +315,18 @@ def test_follower_and_world_tip_loads_differ_only_when_the_tip_turns(tmp_path, p
 
 
 @pytest.mark.parametrize("method", ["modal_warping", "modal_warping_explicit"])
-def test_numpy_step_equals_the_compiled_step(tmp_path, paper, method, monkeypatch):
-    """The numpy fallback (no numba; also what a moving support uses) takes the same steps."""
-    from rodsim.methods.warping import stepper as warping_stepper
+def test_numpy_step_equals_the_compiled_step(tmp_path, paper, method):
+    """The vectorized numpy step (small graphs, moving supports, no numba) takes the same
+    steps as the compiled blocked kernels."""
+    from rodsim.methods import compiled as compiled_module
 
+    if not compiled_module.HAVE_NUMBA:
+        pytest.skip("numba not installed")
     graph, basis = paper
     text = _scene(method, PAPER_CASES["tip_load_5"], duration=2.0)
-    _, compiled, _ = _run(tmp_path, graph, basis, text)
-    monkeypatch.setattr(warping_stepper, "HAVE_NUMBA", False)
-    _, plain, _ = _run(tmp_path, graph, basis, text)
+    stepper, plain, _ = _run(tmp_path, graph, basis, text)
+    assert stepper.kernels == "numpy"  # the paper rod is a small graph
+    _, compiled, _ = _run(tmp_path, graph, basis, text, kernels="numba")
     # Both solve the same Newton problem to 1e-8 relative in the force, from the same
     # guesses; the amplitudes then agree far below that.
     np.testing.assert_allclose(plain.state.q, compiled.state.q, rtol=0,

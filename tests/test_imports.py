@@ -22,14 +22,19 @@ import json, sys
 from rodsim.cli import main
 code = main(sys.argv[1:])
 top = sorted({name.split(".")[0] for name in sys.modules})
-print(json.dumps({"code": code, "modules": top}))
+ours = sorted(name for name in sys.modules if name.startswith("rodsim."))
+print(json.dumps({"code": code, "modules": top, "rodsim": ours}))
 """
 
 
-def imported_by(*arguments: str) -> tuple[int, set[str]]:
+def imported_by(*arguments: str, ours: bool = False):
+    """(exit code, top-level modules imported) of ``rodsim ARGUMENTS`` in a fresh
+    interpreter; with ``ours`` also the ``rodsim.*`` modules."""
     result = subprocess.run([sys.executable, "-c", PROBE, *arguments], capture_output=True,
                             text=True, cwd=ROOT, check=True)
     report = json.loads(result.stdout.strip().splitlines()[-1])
+    if ours:
+        return report["code"], set(report["modules"]), set(report["rodsim"])
     return report["code"], set(report["modules"])
 
 
@@ -60,3 +65,36 @@ def test_the_command_line_parser_imports_no_heavy_library():
     assert code == 0
     assert not modules & set(MESH_LIBRARIES + RENDER_LIBRARIES + ("matplotlib", "h5py")), \
         modules
+
+
+# Compiled kernels (and what loading them imports): a small modal run needs none.
+KERNEL_MODULES = ("rodsim.methods.chain.", "rodsim.methods.warping.block",
+                  "rodsim.methods.warping.kernels", "rodsim.methods.warping.components")
+HEAVY = ("numba", "llvmlite", "scipy", "matplotlib") + MESH_LIBRARIES + RENDER_LIBRARIES
+
+
+@pytest.fixture(scope="module")
+def paper_rod(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("paper_rod")
+    config = ROOT / "configs" / "structures" / "paper_rod.yaml"
+    for arguments in (["build", "--config", config, "-o", folder / "rod.h5"],
+                      ["modes", folder / "rod.h5", "--config", config, "-o", folder / "modes.h5"]):
+        subprocess.run([sys.executable, "-m", "rodsim", *map(str, arguments)], cwd=ROOT,
+                       check=True, capture_output=True)
+    return folder
+
+
+@pytest.mark.parametrize("method", ["linear_modal", "modal_warping"])
+def test_a_small_modal_run_imports_no_kernel_module_numba_or_scipy(paper_rod, method):
+    """``rodsim run`` of the paper rod (32 nodes: modal_warping's numpy kernels) imports no
+    compiled kernel module, no numba, no scipy, no plotting, mesh or render library."""
+    scenario = paper_rod / f"{method}.yaml"
+    scenario.write_text(f"loads: {{gravity: [0, -9.8, 0]}}\ntime: {{dt: 0.01, steps: 5}}\n"
+                        f"method: {method}\n")
+    code, modules, ours = imported_by("run", str(scenario), "--graph", str(paper_rod / "rod.h5"),
+                                      "--modes", str(paper_rod / "modes.h5"),
+                                      "-o", str(paper_rod / f"{method}.traj.h5"), ours=True)
+    assert code == 0
+    assert not modules & set(HEAVY), modules & set(HEAVY)
+    assert not {name for name in ours if name.startswith(KERNEL_MODULES)}, ours
+    assert "rodsim.simulate" in ours and "h5py" in modules  # the probe saw the run

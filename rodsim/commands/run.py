@@ -134,12 +134,20 @@ def _check_rigid_motions(scenario, graph, basis, loads) -> None:
 
 
 def build_model(scenario, graph, basis):
-    """The ``methods.base.Model`` of a scenario on a graph with its modal basis."""
-    from rodsim.fem.assembly import assemble
+    """The ``methods.base.Model`` of a scenario on a graph with its modal basis. K and M
+    are assembled (scipy.sparse) for ``linear_full`` only; the modal methods get M as an
+    operator (``fem.assembly.ElementMass``: the gravity load, initial velocities) and no K."""
     from rodsim.methods.base import Model
     from rodsim.scene.loads import build_forcing, build_loads
 
-    stiffness, mass = assemble(graph)
+    if scenario.method == "linear_full":
+        from rodsim.fem.assembly import assemble
+
+        stiffness, mass = assemble(graph)
+    else:
+        from rodsim.fem.assembly import ElementMass
+
+        stiffness, mass = None, ElementMass(graph)
     loads = build_loads(scenario, graph, mass)
     fixed = basis.fixed_dof
     _check_rigid_motions(scenario, graph, basis, loads)
@@ -168,6 +176,7 @@ def build_model(scenario, graph, basis):
 def main(args) -> int:
     from rodsim.config import load_scenario
     from rodsim.errors import SimulationError
+    from rodsim.methods.compiling import announce
     from rodsim.methods.registry import make_stepper
     from rodsim.scene.loads import initial_velocity
     from rodsim.simulate import ENERGY_NAMES, simulate
@@ -185,16 +194,12 @@ def main(args) -> int:
     graph = read_graph(args.graph)
     basis = read_modes(args.modes, graph=graph)
     model = build_model(scenario, graph, basis)
-    stepper = make_stepper(scenario.method, model)
-    state = stepper.initial_state(initial_velocity(scenario, graph))
     output = scenario.output
     energies = ENERGY_NAMES if output.energy else ()
     time = scenario.time
     free_dofs = int((~basis.fixed_dof).sum())
     attributes = {
         "method": scenario.method,
-        "mode_count": (0 if scenario.method == "linear_full"
-                       else getattr(stepper, "mode_count", basis.mode_count)),
         "dof_count": free_dofs,
         "dt": time.dt, "steps": time.steps, "every": output.every,
         "graph_digest": graph.digest(), "modes_digest": sha256_file(args.modes),
@@ -216,6 +221,15 @@ def main(args) -> int:
                   f"(t = {resume.checkpoint.state.time:.6g} s, {resume.frame_count} frames)")
     else:
         remove_stale_partials(args.output)
+    announce(scenario.method)  # names the method in the compile line, if numba compiles
+    # A resumed run steps with the kernels it started with (their results differ by more
+    # than rounding between numpy and numba for modal_warping).
+    stepper = make_stepper(scenario.method, model, steps=time.steps,
+                           kernels=resume.kernels if resume is not None else None)
+    state = stepper.initial_state(initial_velocity(scenario, graph))
+    attributes["mode_count"] = (0 if scenario.method == "linear_full"
+                                else getattr(stepper, "mode_count", basis.mode_count))
+    attributes["kernels"] = getattr(stepper, "kernels", "numpy")
     with _StopOnSignal() as stop, TrajectoryWriter(
             args.output, node_count=graph.node_count, fields=output.fields,
             energies=energies, attributes=attributes, resume=resume) as writer:

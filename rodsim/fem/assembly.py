@@ -12,14 +12,17 @@ stay chunk-sized, in cache; K and M share one index structure.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from rodsim.errors import InputError
 from rodsim.fem.elements import mass_scalars, stiffness_scalars, world_blocks
 from rodsim.fem.sections import section_properties
 from rodsim.geometry.graph import RodGraph
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
 
 DOF_PER_NODE = 6
 FIXED_COLUMNS = {"all": slice(0, 6), "position": slice(0, 3), "rotation": slice(3, 6)}
@@ -139,14 +142,17 @@ class BlockPattern:
                 if multi.size:
                     summed[multi] = np.add.reduceat(values[take], multi_starts, axis=0)
                 data[name][chunk][offsets] = summed
+        import scipy.sparse as sp
+
         size = DOF_PER_NODE * self.node_count
         indptr = self.indptr.astype(indices.dtype)
         return {name: sp.csr_matrix((values, indices, indptr), shape=(size, size))
                 for name, values in data.items()}
 
 
-def template_scalars(graph: RodGraph) -> dict[str, np.ndarray]:
-    """Per-edge template coefficients {"stiffness": (E, 8), "mass": (E, 4)}."""
+def template_scalars(graph: RodGraph, names: tuple[str, ...] = ("stiffness", "mass")
+                     ) -> dict[str, np.ndarray]:
+    """Per-edge template coefficients {"stiffness": (E, 8), "mass": (E, 4)} (those named)."""
     length = graph.edge_length
     bad = np.flatnonzero(~(length > 0))
     if bad.size:
@@ -154,8 +160,8 @@ def template_scalars(graph: RodGraph) -> dict[str, np.ndarray]:
         raise InputError(f"graph edge {edge} (nodes {graph.edge_nodes[edge].tolist()}) has "
                          "zero length; rebuild the graph with a larger weld distance")
     props = section_properties(graph.section)
-    scalars = {"stiffness": stiffness_scalars(length, props, graph.material),
-               "mass": mass_scalars(length, props, graph.material)}
+    makers = {"stiffness": stiffness_scalars, "mass": mass_scalars}
+    scalars = {name: makers[name](length, props, graph.material) for name in names}
     # A zero stiffness coefficient is a mechanism (reported by compute_modes); zero mass,
     # inf or NaN cannot be solved at all.
     for name, values in scalars.items():
@@ -180,6 +186,40 @@ def assemble(graph: RodGraph, *, pattern: BlockPattern | None = None
         pattern = BlockPattern.from_edges(graph.edge_nodes, graph.node_count)
     matrices = pattern.assemble(template_scalars(graph), graph.edge_frame)
     return matrices["stiffness"], matrices["mass"]
+
+
+class ElementMass:
+    """The consistent mass M (6N, 6N) of ``graph`` as an operator: ``M @ x`` for x (6N,) or
+    (6N, k) sums the edges' 6 x 6 node blocks (``elements.world_blocks``), the same
+    entries as ``assemble``'s matrix (summed in another order: equal to rounding);
+    ``tocsr()`` assembles that matrix (scipy) for the methods that need it."""
+
+    def __init__(self, graph: RodGraph) -> None:
+        self.graph = graph
+        edges = graph.edge_nodes.astype(np.int64)
+        count = edges.shape[0]
+        code = np.tile(np.arange(4, dtype=np.int8), count)  # blocks 00, 01, 10, 11
+        edge = np.repeat(np.arange(count), 4)
+        self._rows = edges[edge, code // 2]
+        self._cols = edges[edge, code % 2]
+        scalars = template_scalars(graph, ("mass",))["mass"]
+        self._blocks = world_blocks({"mass": scalars[edge]}, graph.edge_frame[edge],
+                                    code)["mass"].reshape(-1, 6, 6)
+        size = DOF_PER_NODE * graph.node_count
+        self.shape = (size, size)
+        self._matrix = None
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=np.float64)
+        nodes = x.reshape(self.graph.node_count, DOF_PER_NODE, -1)
+        out = np.zeros_like(nodes)
+        np.add.at(out, self._rows, self._blocks @ nodes[self._cols])
+        return out.reshape(x.shape)
+
+    def tocsr(self) -> sp.csr_matrix:
+        if self._matrix is None:
+            self._matrix = assemble(self.graph)[1]
+        return self._matrix
 
 
 def fixed_dof_mask(graph: RodGraph) -> np.ndarray:

@@ -50,7 +50,9 @@ class State:
 class Model:
     """What a stepper is bound to: the structure, its modes, its loads, damping and dt.
 
-    ``rest_position`` (N, 3) m; ``mass``, ``stiffness`` (6N, 6N) sparse, node-major;
+    ``rest_position`` (N, 3) m; ``mass`` (6N, 6N), node-major: an operator (``M @ x``;
+    ``mass.tocsr()`` the sparse matrix, ``fem.assembly.ElementMass``) or a sparse matrix;
+    ``stiffness`` (6N, 6N) sparse, or None where the method needs no K (the modal ones);
     ``edge_nodes`` (E, 2), needed by ``modal_warping_edges`` only; ``graph`` (the
     ``RodGraph``), needed by ``modal_chain`` only.
     """

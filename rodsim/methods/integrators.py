@@ -63,20 +63,42 @@ class ModalPropagator:
         return q1, v1
 
 
+def expm_stack(matrices: np.ndarray) -> np.ndarray:
+    """exp of each small matrix of ``matrices`` (count, n, n): scaling and squaring with a
+    Taylor polynomial (each matrix scaled to a 1-norm below 1/2, where the 18 terms err by
+    less than 1e-22), in numpy: scipy's expm would cost ~0.2 s of imports to a run that
+    needs no other scipy."""
+    norm = np.abs(matrices).sum(axis=-2).max(axis=-1)  # 1-norms (count,)
+    squarings = np.maximum(0, np.ceil(np.log2(np.maximum(norm, 1e-300) / 0.5))).astype(int)
+    scaled = matrices / (2.0 ** squarings)[:, None, None]
+    identity = np.broadcast_to(np.eye(matrices.shape[-1]), matrices.shape)
+    result = identity + scaled / 18.0
+    for order in range(17, 0, -1):  # Horner: I + A (I + A/2 (I + A/3 ...))
+        result = identity + (scaled @ result) / order
+    for count in range(int(squarings.max(initial=0))):
+        square = squarings > count
+        result[square] = result[square] @ result[square]
+    return result
+
+
 def modal_propagator(eigenvalue: np.ndarray, damping: np.ndarray, dt: float) -> ModalPropagator:
     """Exact step coefficients for modes with ``eigenvalue`` (1/s^2) and ``damping`` (1/s)."""
-    from scipy.linalg import expm
-
     eigenvalue = np.asarray(eigenvalue, dtype=np.float64)
     damping = np.broadcast_to(np.asarray(damping, dtype=np.float64), eigenvalue.shape).copy()
     count = eigenvalue.shape[0]
+    # Balanced by the similarity D = diag(1, d, d, d), d = max(1, sqrt(lambda) dt), so that
+    # the norm is the oscillation's phase per step, not lambda dt^2: fewer squarings (a mode
+    # of lambda = 1e8 at dt = 1/30 then matches cos and sin to 1e-13, not 1e-11).
+    d = np.maximum(1.0, np.sqrt(np.maximum(eigenvalue, 0.0)) * dt)
     system = np.zeros((count, 4, 4))
-    system[:, 0, 1] = 1.0
-    system[:, 1, 0] = -eigenvalue * dt**2
+    system[:, 0, 1] = d
+    system[:, 1, 0] = -eigenvalue * dt**2 / d
     system[:, 1, 1] = -damping * dt
     system[:, 1, 2] = 1.0
     system[:, 2, 3] = 1.0
-    exponential = expm(system) if count else system
+    exponential = expm_stack(system) if count else system
+    scale = np.stack([np.ones(count), d, d, d], axis=1)  # exp(A) = D exp(B) D^-1
+    exponential = exponential * scale[:, :, None] / scale[:, None, :]
     # Undo the scaling: state (q, v dt), loads f dt^2.
     transition = np.empty((count, 2, 2))
     transition[:, 0, 0] = exponential[:, 0, 0]

@@ -23,6 +23,7 @@ class FullStepper:
     """``linear_full``: all free DOFs, generalized-alpha (Newmark for spectral radius 1)."""
 
     method = "linear_full"
+    kernels = "numpy"  # scipy.sparse (``methods.registry``)
 
     def __init__(self, model: Model) -> None:
         self.model = model

@@ -26,6 +26,7 @@ class LinearModalStepper:
     """``linear_modal``: the modes with no warping. See the module docstring."""
 
     method = "linear_modal"
+    kernels = "numpy"  # the code it steps with (``methods.registry``)
 
     def __init__(self, model: Model) -> None:
         basis = model.basis
@@ -36,6 +37,11 @@ class LinearModalStepper:
         self.propagator = modal_propagator(basis.eigenvalue, damping, model.dt)
         phi, self.translation, self.rotation = modal_slices(basis)
         self.phi = phi
+        m = basis.eigenvalue.size
+        # (3 N, m) views: one matrix-vector product for all nodes (a stacked (N, 3, m) @ q
+        # costs ~20x more on blub_fish)
+        self._translation_rows = self.translation.reshape(-1, m)
+        self._rotation_rows = self.rotation.reshape(-1, m)
         self.rest = np.ascontiguousarray(model.rest_position, dtype=np.float64)
         forcing = model.forcing
         self.forcing = forcing
@@ -116,15 +122,15 @@ class LinearModalStepper:
     # -- what a state looks like --------------------------------------------------------------
     def positions(self, state: State) -> np.ndarray:
         """(N, 3) node positions, m (in the support's frame when it moves)."""
-        return self.rest + self.translation @ state.q
+        return self.rest + (self._translation_rows @ state.q).reshape(-1, 3)
 
     def rotations(self, state: State) -> np.ndarray:
         """(N, 3) rotation vectors of the node frames, rad."""
-        return self.rotation @ state.q
+        return (self._rotation_rows @ state.q).reshape(-1, 3)
 
     def velocities(self, state: State) -> np.ndarray:
         """(N, 3) node velocities, m/s."""
-        return self.translation @ state.q_dot
+        return (self._translation_rows @ state.q_dot).reshape(-1, 3)
 
     def positions_and_velocities(self, state: State, *, with_velocity: bool):
         return self.positions(state), (self.velocities(state) if with_velocity else None)

@@ -4,6 +4,11 @@
 a run loads the code (and the compiled kernels) of its own method only. A per-component
 basis (hair: every strand its own modes) steps in ``warping.components`` whatever its
 method. ``METHOD_NAMES`` is what the scenario reader accepts, the default first.
+
+Kernels: a stepper's ``kernels`` attribute names the code it steps with ("numpy",
+"numba", or "python": the chain's kernels interpreted, see ``chain.kernels``), which a
+trajectory records; ``make_stepper(..., kernels=...)`` asks for that code again (a resumed
+run), ``steps`` tells a method that chooses by the run's length how long it will be.
 """
 
 from __future__ import annotations
@@ -11,6 +16,8 @@ from __future__ import annotations
 import importlib
 
 # name -> (module, class, keyword options of its constructor)
+_CHOOSING = {"rodsim.methods.warping.stepper": ("kernels",),
+             "rodsim.methods.chain.stepper": ("kernels", "steps")}  # what they accept
 _STEPPERS = {
     "modal_warping": ("rodsim.methods.warping.stepper", "WarpingStepper",
                       {"implicit": True}),
@@ -25,9 +32,10 @@ _STEPPERS = {
 METHOD_NAMES = tuple(_STEPPERS)
 
 
-def make_stepper(method: str, model):
+def make_stepper(method: str, model, *, kernels: str | None = None, steps: int | None = None):
     """The stepper of ``method`` (one of ``METHOD_NAMES``) bound to ``model``
-    (a ``rodsim.methods.base.Model``)."""
+    (a ``rodsim.methods.base.Model``); ``kernels`` and ``steps`` as in the module
+    docstring (None: the method chooses)."""
     if getattr(model.basis, "node_component", None) is not None:  # per-component modes
         from rodsim.methods.warping.components import ComponentStepper
 
@@ -36,4 +44,6 @@ def make_stepper(method: str, model):
         raise ValueError(f"unknown method {method!r}; expected one of "
                          f"{', '.join(METHOD_NAMES)}")
     module, name, options = _STEPPERS[method]
+    given = {"kernels": kernels, "steps": steps}
+    options = {**options, **{key: given[key] for key in _CHOOSING.get(module, ())}}
     return getattr(importlib.import_module(module), name)(model, **options)

@@ -7,7 +7,8 @@ Layout (schema 1)::
     /node/rotation      (T, N, 3) float64  rad, rotation vectors (axis * angle) of node frames
     /node/velocity      (T, N, 3) float64  m/s (only when the scenario stores it)
     /energy/<name>      (T,) float64  J: kinetic, strain, gravity, work, ...
-    root attrs          kind="trajectory", schema_version, method, mode_count, dt, steps,
+    root attrs          kind="trajectory", schema_version, method, kernels (the code it
+                        stepped with: numpy, numba, python), mode_count, dt, steps,
                         wall_time_s and cpu_time_s (the time-stepping loop only: wall
                         time and its thread's CPU time, each less the time spent
                         storing frames), complete (bool), status,
@@ -348,7 +349,9 @@ class ResumePoint:
 
     ``source``: the output itself (interrupted) or a killed run's partial file;
     ``checkpoint``: a ``simulate.Checkpoint``; ``frame_count`` frames stored up to it;
-    ``complete``: the source is a finished run (nothing to continue).
+    ``complete``: the source is a finished run (nothing to continue); ``kernels``: the
+    code it stepped with (``methods.registry``; None in files older than that record),
+    which the resumed run uses again.
     """
 
     source: Path
@@ -356,6 +359,7 @@ class ResumePoint:
     frame_count: int
     sequence: int
     complete: bool = False
+    kernels: str | None = None
     lock: list = field(default_factory=list)  # the fd locking a partial source
 
     def take_lock(self) -> int | None:
@@ -402,8 +406,9 @@ def _resume_candidate(path: Path, attributes: dict) -> tuple[str, object]:
         if best is None:
             return f"holds no checkpoint (status: {found.get('status', 'unknown')})", None
     sequence, frame_count, checkpoint = best
+    kernels = found.get("kernels")
     return "ok", ResumePoint(source=path, checkpoint=checkpoint, frame_count=frame_count,
-                             sequence=sequence)
+                             sequence=sequence, kernels=str(kernels) if kernels else None)
 
 
 def find_resume_point(path: str | Path, *, attributes: dict) -> ResumePoint | None:

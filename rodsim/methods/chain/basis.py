@@ -53,7 +53,7 @@ def _joint_space(chain: RodChain) -> tuple[np.ndarray, np.ndarray]:
     return theta, np.concatenate([[0], np.cumsum(3 * sizes)]).astype(np.int64)
 
 
-def _rest_state(chain: RodChain, theta: np.ndarray, tree_modes: np.ndarray):
+def _rest_state(chain: RodChain, theta: np.ndarray, tree_modes: np.ndarray, kinematics):
     """pose() outputs at q = 0."""
     edges, nodes = chain.edge_count, chain.node_count
     out = (np.empty((nodes, 3)), np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
@@ -71,15 +71,18 @@ def _canonical_signs(vectors: np.ndarray) -> np.ndarray:
 
 
 def chain_modes(chain: RodChain, mode_count: int | None, *,
-                load_patterns: tuple[np.ndarray, ...] = ()) -> ChainBasis:
+                load_patterns: tuple[np.ndarray, ...] = (), kinematics=kinematics,
+                mechanics=mechanics) -> ChainBasis:
     """The reduced basis of the module docstring.
 
     ``mode_count``: vibration modes per tree (None: every joint DOF, no reduction).
     ``load_patterns``: (N, 6) nodal loads (force N, moment N m) in world axes at rest whose
-    static shapes join the basis.
+    static shapes join the basis. ``kinematics``, ``mechanics``: those modules, or their
+    kernels' interpreted twins (``rodsim.methods.compiled.Interpreted``).
     """
     theta, tree_modes = _joint_space(chain)
-    position, frame, base, joint, rotation, coefficient = _rest_state(chain, theta, tree_modes)
+    position, frame, base, joint, rotation, coefficient = _rest_state(chain, theta, tree_modes,
+                                                                      kinematics)
     trees, width = chain.tree_count, theta.shape[2]
     axis = np.zeros((chain.edge_count, 3, width))
     omega = np.zeros_like(axis)
@@ -88,9 +91,14 @@ def chain_modes(chain: RodChain, mode_count: int | None, *,
     mechanics.jacobian(chain.parent, chain.start, chain.end, chain.length, theta,
                      chain.tree_edges, tree_modes, frame, joint, axis, omega, node_jacobian,
                      frame_jacobian)
+    # J0^T M J0 by BLAS (3 E joint coordinates: the kernels' plain loops would be slow)
+    rows = mechanics.mass_rows(chain.start, chain.end, chain.edge_mass, chain.section_inertia,
+                               node_jacobian, frame_jacobian)
     mass = np.zeros((trees, width, width))
-    mechanics.mass_matrix(chain.start, chain.end, chain.edge_mass, chain.section_inertia,
-                        chain.tree_edges, tree_modes, node_jacobian, frame_jacobian, mass)
+    for tree in range(trees):
+        size = int(tree_modes[tree + 1] - tree_modes[tree])
+        part = rows[15 * chain.tree_edges[tree]:15 * chain.tree_edges[tree + 1], :size]
+        mass[tree, :size, :size] = part.T @ part
     statics = []
     moment_sum, force_sum = np.empty((chain.edge_count, 3)), np.empty((chain.edge_count, 3))
     for pattern in load_patterns:

@@ -27,12 +27,14 @@ from rodsim.methods.chain.series import (
     SERIES_A,
     SERIES_B,
     SERIES_T2,
+    copy2,
     cross3,
     djl,
     horner,
     joint_vector,
     kernel,
     load9,
+    log_vector,
     product9,
     quadratic9,
     rotation_terms,
@@ -50,7 +52,7 @@ def pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_mod
     joint_base (E, 3, 3) B_e, joint_map (E, 3, 3) A_e = B_e J_l(theta_e), rotation (E, 3)
     theta_e and coefficient (E, 5) the (a, b, c, beta, gamma) of theta_e.
     """
-    position[:] = rest_position
+    copy2(position, rest_position)
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
@@ -161,7 +163,7 @@ def motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, fram
 def positions(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
               rest_position, position, frame):
     """``pose``'s position (N, 3) and frame (E, 3, 3) alone (the same arithmetic)."""
-    position[:] = rest_position
+    copy2(position, rest_position)
     for tree in range(tree_edges.size - 1):
         k0 = tree_modes[tree]
         m = tree_modes[tree + 1] - k0
@@ -194,7 +196,7 @@ def pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, t
     whose rare builds pose again), then ``motion`` at (rate, direction), in one pass down
     the trees (the same arithmetic: the link's frames stay in registers); omega, alpha
     (E, 3): scratch."""
-    position[:] = rest_position
+    copy2(position, rest_position)
     node_velocity[:] = 0.0
     node_acceleration[:] = 0.0
     for tree in range(tree_edges.size - 1):
@@ -252,3 +254,35 @@ def pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, t
                 frame_acceleration[e, axis, 0] = gx + uux
                 frame_acceleration[e, axis, 1] = gy + uuy
                 frame_acceleration[e, axis, 2] = gz + uuz
+
+
+@kernel
+def node_rotations(clamped, first_child, incoming, rest_frame, frame, rotation, out):
+    """out (N, 3): rotation vectors of the node frames (rad) at a pose (``pose``'s frame
+    (E, 3, 3) and joint rotation vectors (E, 3)): zero at clamped nodes, the rotation of
+    the incoming link at free ends and branching nodes (their virtual link), elsewhere
+    halfway through the joint to the next link: Q_c exp(-theta_c / 2) Q_c0^T."""
+    for n in range(clamped.size):
+        if clamped[n]:
+            out[n, 0] = out[n, 1] = out[n, 2] = 0.0
+            continue
+        c = first_child[n]
+        if c >= 0:
+            tx, ty, tz = -0.5 * rotation[c, 0], -0.5 * rotation[c, 1], -0.5 * rotation[c, 2]
+            co = rotation_terms(tx * tx + ty * ty + tz * tz)
+            turn = product9(load9(frame, c), quadratic9(tx, ty, tz, co[0], co[1]))
+        else:
+            c = incoming[n]
+            turn = load9(frame, c)
+        r0 = rest_frame[c]  # turn r0^T, row-major
+        x, y, z = log_vector((
+            turn[0] * r0[0, 0] + turn[1] * r0[0, 1] + turn[2] * r0[0, 2],
+            turn[0] * r0[1, 0] + turn[1] * r0[1, 1] + turn[2] * r0[1, 2],
+            turn[0] * r0[2, 0] + turn[1] * r0[2, 1] + turn[2] * r0[2, 2],
+            turn[3] * r0[0, 0] + turn[4] * r0[0, 1] + turn[5] * r0[0, 2],
+            turn[3] * r0[1, 0] + turn[4] * r0[1, 1] + turn[5] * r0[1, 2],
+            turn[3] * r0[2, 0] + turn[4] * r0[2, 1] + turn[5] * r0[2, 2],
+            turn[6] * r0[0, 0] + turn[7] * r0[0, 1] + turn[8] * r0[0, 2],
+            turn[6] * r0[1, 0] + turn[7] * r0[1, 1] + turn[8] * r0[1, 2],
+            turn[6] * r0[2, 0] + turn[7] * r0[2, 1] + turn[8] * r0[2, 2]))
+        out[n, 0], out[n, 1], out[n, 2] = x, y, z

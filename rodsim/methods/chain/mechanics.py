@@ -14,11 +14,8 @@ import math
 
 import numpy as np
 
-from rodsim.methods.chain.kinematics import (
-    motion,
-    pose,
-)
 from rodsim.methods.chain.series import (
+    copy2,
     cross3,
     djl_apply,
     djl_form,
@@ -118,19 +115,21 @@ def jacobian(parent, start, end, length, theta_modes, tree_edges, tree_modes, fr
 
 
 @kernel
-def tree_products(left, right, tree_edges, tree_modes, rows_per_edge, out, symmetrize):
-    """out[tree] (T, m, m) += left^T right over each tree's rows (one BLAS product each)."""
+def tree_products(left, right, tree_edges, tree_modes, out):
+    """out[tree] (T, m, m) += left^T right over each tree's rows, the rows of its edges
+    (``left.shape[0] // E`` rows an edge). Plain loops, not BLAS: the same sums in the
+    same order compiled or interpreted (``rodsim.methods.compiled.interpreted``), and
+    these products are built only when the Newton matrix is renewed."""
+    rows_per_edge = left.shape[0] // tree_edges[tree_edges.size - 1]
     for tree in range(tree_edges.size - 1):
         m = tree_modes[tree + 1] - tree_modes[tree]
         r0, r1 = rows_per_edge * tree_edges[tree], rows_per_edge * tree_edges[tree + 1]
-        product = np.dot(np.ascontiguousarray(left[r0:r1, :m].T),
-                         np.ascontiguousarray(right[r0:r1, :m]))
         for k in range(m):
             for l2 in range(m):
-                if symmetrize:
-                    out[tree, k, l2] += 0.5 * (product[k, l2] + product[l2, k])
-                else:
-                    out[tree, k, l2] += product[k, l2]
+                total = 0.0
+                for r in range(r0, r1):
+                    total += left[r, k] * right[r, l2]
+                out[tree, k, l2] += total
 
 
 @kernel
@@ -162,7 +161,7 @@ def mass_matrix(start, end, edge_mass, section_inertia, tree_edges, tree_modes, 
                 frame_jacobian, out):
     """out[tree] (T, m, m) += J^T M J of each tree (``mass_rows``)."""
     rows = mass_rows(start, end, edge_mass, section_inertia, node_jacobian, frame_jacobian)
-    tree_products(rows, rows, tree_edges, tree_modes, 15, out, False)
+    tree_products(rows, rows, tree_edges, tree_modes, out)
 
 
 @kernel
@@ -318,7 +317,7 @@ def geometric_stiffness(parent, start, load_end, theta_modes, tree_edges, tree_m
                     right[r + 6 + i, k] = joint_omega[p, i, k] if p >= 0 else 0.0
                     right[r + 9 + i, k] = (form[i, 0] * th[0, k] + form[i, 1] * th[1, k]
                                            + form[i, 2] * th[2, k])
-    tree_products(left, right, tree_edges, tree_modes, 12, out, False)
+    tree_products(left, right, tree_edges, tree_modes, out)
 
 
 @kernel
@@ -343,8 +342,8 @@ def world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, 
     """World node forces and moments: the world ones plus the follower ones (``follower``
     (N, 6) in the node frames) turned by the frame of the link that carries each node's
     loads (``load_end``), Q_e Q_e0^T."""
-    force_out[:] = node_force
-    torque_out[:] = node_torque
+    copy2(force_out, node_force)
+    copy2(torque_out, node_torque)
     if not has_follower:
         return
     turn = np.empty((3, 3))
@@ -477,21 +476,3 @@ def bias_derivative(parent, start, end, length, theta_modes, tree_edges, tree_mo
                     else:
                         for i in range(3):
                             frame_out[e, point - 1, i, k] = t1[i] + t2[i] + t3[i] + t4[i] + t5[i]
-
-
-
-@kernel
-def kinetic_parts(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes,
-                  rest_position, edge_mass, section_inertia, q, rate, position, frame, base,
-                  joint, rotation, coefficient, node_velocity, frame_velocity, node_acc,
-                  frame_acc, node_momentum, frame_momentum):
-    """``pose`` at q, ``motion`` at the rates ``rate`` and ``consistent_mass`` of the
-    velocities in one call: node_velocity (N, 3), frame_velocity (E, 2, 3) and their
-    momenta node_momentum, frame_momentum (the kinetic energy is half their products)."""
-    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
-         rest_position, position, frame, base, joint, rotation, coefficient)
-    motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, base, joint,
-           rotation, coefficient, rate, np.zeros_like(rate), node_velocity, frame_velocity,
-           node_acc, frame_acc)
-    consistent_mass(start, end, edge_mass, section_inertia, node_velocity, frame_velocity,
-                    node_momentum, frame_momentum)

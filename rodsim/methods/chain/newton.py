@@ -1,5 +1,5 @@
-"""One step of the modal chain: generalized-alpha with Newton iterations on the exact
-residual, in one compiled call (``chain_step``), or many steps under constant loads
+"""Steps of the modal chain: generalized-alpha with Newton iterations on the exact
+residual (``_step``), one or many under constant loads in one compiled call
 (``chain_steps``). See ``rodsim.methods.chain.stepper`` for the method and its settings.
 """
 
@@ -10,6 +10,8 @@ import math
 import numpy as np
 
 from rodsim.methods.chain.kinematics import (
+    motion,
+    node_rotations,
     pose,
     pose_motion,
     positions,
@@ -26,6 +28,9 @@ from rodsim.methods.chain.mechanics import (
     world_loads,
 )
 from rodsim.methods.chain.series import (
+    copy1,
+    copy2,
+    copy3,
     joint_vector,
     kernel,
 )
@@ -37,7 +42,7 @@ def newton_matrix(parent, start, end, load_end, length, theta_modes, tree_edges,
                    coefficient, rate, direction, node_load, frame_load, subtree_force,
                    subtree_moment, c_mass, c_rate, c_stiff, mass_damping, stiffness_damping,
                    out):
-    """out (T, m, m): d(residual)/d(a1) of ``chain_step``'s residual
+    """out (T, m, m): d(residual)/d(a1) of ``_step``'s residual
 
         R = J^T (M (J u + H[v, v]) - F) + Lambda (q + stiffness_damping v),
         u = acceleration + mass_damping v,
@@ -97,7 +102,7 @@ def newton_matrix(parent, start, end, load_end, length, theta_modes, tree_edges,
             for l2 in range(m):
                 out[tree, k, l2] *= c_stiff
             out[tree, k, k] += (c_stiff + c_rate * stiffness_damping) * eigenvalue[k0 + k]
-    tree_products(rows, right, tree_edges, tree_modes, 15, out, False)
+    tree_products(rows, right, tree_edges, tree_modes, out)
 
 
 # -- the step ---------------------------------------------------------------------------------
@@ -106,71 +111,57 @@ SETTINGS = ("alpha_m", "alpha_f", "beta", "gamma", "mass_damping", "stiffness_da
             "tolerance", "refresh", "max_turn")
 
 
-@kernel
-def work_size(node_count, edge_count, mode_count):
-    """Length of ``chain_step``'s float64 work array (carved by ``_workspace``)."""
-    return 12 * mode_count + 21 * node_count + 74 * edge_count
+def workspace(node_count: int, edge_count: int, mode_count: int) -> tuple:
+    """The scratch arrays of ``chain_steps`` (float64; ``_views`` names their rows): 12
+    (M,) vectors, 7 (N, 3) node arrays, 4 (E, 3, 3) frames, 5 (E, 3) edge vectors, the
+    (E, 5) rotation coefficients and 3 (E, 2, 3) section-axis arrays."""
+    return (np.empty((12, mode_count)), np.empty((7, node_count, 3)),
+            np.empty((4, edge_count, 3, 3)), np.empty((5, edge_count, 3)),
+            np.empty((edge_count, 5)), np.empty((3, edge_count, 2, 3)))
 
 
 @kernel
-def _take(work, offset, size):
-    return work[offset:offset + size], offset + size
+def _views(work):
+    """The work arrays of a step, rows of ``workspace``'s arrays (views, no reshape: its
+    error path alone took seconds to compile): (the tuple ``_residual`` fills, update
+    (M,), accepted (M,), frame1 (E, 3, 3), the (M,) scratch of the Broyden updates: last
+    residual, change of a1, change of the residual, two products)."""
+    vectors, nodes, frames, edges, coefficient, axes = work
+    arrays = (vectors[0], vectors[1], vectors[2], nodes[0], frames[0], frames[1], frames[2],
+              edges[0], coefficient, nodes[1], axes[0], nodes[2], axes[1], nodes[3], axes[2],
+              nodes[4], nodes[5], nodes[6], edges[1], edges[2], vectors[3], vectors[4],
+              edges[3], edges[4])
+    return (arrays, vectors[5], vectors[6], frames[3],
+            (vectors[7], vectors[8], vectors[9], vectors[10], vectors[11]))
 
 
 @kernel
-def _workspace(work, node_count, edge_count, mode_count):
-    """The work arrays of a step as views of ``work`` (``work_size`` long): (the tuple
-    ``_residual`` fills, update (M,), accepted (M,), frame1 (E, 3, 3), the (M,) scratch
-    of the Broyden updates: last residual, change of a1, change of the residual, two
-    products)."""
-    n3, e3, e6, e9 = 3 * node_count, 3 * edge_count, 6 * edge_count, 9 * edge_count
-    if work.size < work_size(node_count, edge_count, mode_count):
-        raise ValueError("chain_step: work array too short")
-    o = 0
-    qb, o = _take(work, o, mode_count)
-    vb, o = _take(work, o, mode_count)
-    direction, o = _take(work, o, mode_count)
-    residual, o = _take(work, o, mode_count)
-    part, o = _take(work, o, mode_count)
-    update, o = _take(work, o, mode_count)
-    accepted, o = _take(work, o, mode_count)
-    last, o = _take(work, o, mode_count)
-    change, o = _take(work, o, mode_count)
-    residual_change, o = _take(work, o, mode_count)
-    hy, o = _take(work, o, mode_count)
-    sh, o = _take(work, o, mode_count)
-    position, o = _take(work, o, n3)
-    node_velocity, o = _take(work, o, n3)
-    node_acc, o = _take(work, o, n3)
-    node_load, o = _take(work, o, n3)
-    force, o = _take(work, o, n3)
-    torque, o = _take(work, o, n3)
-    moment, o = _take(work, o, n3)
-    frame, o = _take(work, o, e9)
-    base, o = _take(work, o, e9)
-    joint, o = _take(work, o, e9)
-    frame1, o = _take(work, o, e9)
-    rotation, o = _take(work, o, e3)
-    subtree_force, o = _take(work, o, e3)
-    subtree_moment, o = _take(work, o, e3)
-    coefficient, o = _take(work, o, 5 * edge_count)
-    frame_velocity, o = _take(work, o, e6)
-    frame_acc, o = _take(work, o, e6)
-    frame_load, o = _take(work, o, e6)
-    omega, o = _take(work, o, e3)
-    alpha, o = _take(work, o, e3)
-    n, e = node_count, edge_count
-    arrays = (qb, vb, direction, position.reshape((n, 3)), frame.reshape((e, 3, 3)),
-              base.reshape((e, 3, 3)), joint.reshape((e, 3, 3)), rotation.reshape((e, 3)),
-              coefficient.reshape((e, 5)), node_velocity.reshape((n, 3)),
-              frame_velocity.reshape((e, 2, 3)), node_acc.reshape((n, 3)),
-              frame_acc.reshape((e, 2, 3)), node_load.reshape((n, 3)),
-              frame_load.reshape((e, 2, 3)), force.reshape((n, 3)), torque.reshape((n, 3)),
-              moment.reshape((n, 3)), subtree_force.reshape((e, 3)),
-              subtree_moment.reshape((e, 3)), residual, part, omega.reshape((e, 3)),
-              alpha.reshape((e, 3)))
-    return (arrays, update, accepted, frame1.reshape((e, 3, 3)),
-            (last, change, residual_change, hy, sh))
+def _invert(matrix, size, out):
+    """out[:size, :size] = matrix[:size, :size]^-1 by Gauss-Jordan elimination with
+    partial pivoting (not LAPACK: the same arithmetic compiled or interpreted); ``matrix``
+    is overwritten."""
+    for i in range(size):
+        for j in range(size):
+            out[i, j] = 1.0 if i == j else 0.0
+    for col in range(size):
+        best = col
+        for row in range(col + 1, size):
+            if abs(matrix[row, col]) > abs(matrix[best, col]):
+                best = row
+        if best != col:
+            for j in range(size):
+                matrix[col, j], matrix[best, j] = matrix[best, j], matrix[col, j]
+                out[col, j], out[best, j] = out[best, j], out[col, j]
+        pivot = matrix[col, col]
+        for j in range(size):
+            matrix[col, j] /= pivot
+            out[col, j] /= pivot
+        for row in range(size):
+            factor = matrix[row, col]
+            if row != col and factor != 0.0:
+                for j in range(size):
+                    matrix[row, j] -= factor * matrix[col, j]
+                    out[row, j] -= factor * out[col, j]
 
 
 @kernel
@@ -198,10 +189,10 @@ def _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque, fol
     pose_motion(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, qb,
                  vb, direction, rest_position, position, frame, joint, node_velocity,
                  frame_velocity, node_acc, frame_acc, omega, alpha)
-    applied = node_force  # and ``moment`` holds -node_torque (``chain_step``)
+    applied = node_force  # and ``moment`` holds -node_torque (``_step``)
     if has_follower:
-        world_loads(load_end, rest_frame, frame, node_force, node_torque, follower, True,
-                    force, torque)
+        world_loads(load_end, rest_frame, frame, node_force, node_torque, follower,
+                    has_follower, force, torque)
         applied = force
         for n in range(node_count):
             for i in range(3):
@@ -244,8 +235,7 @@ def _renew(structure, dt, settings, arrays, inverse):
                    (1.0 - alpha_f) * beta * dt * dt, settings[4], settings[5], matrix)
     inverse[:] = 0.0
     for tree in range(tree_edges.size - 1):
-        m = tree_modes[tree + 1] - tree_modes[tree]
-        inverse[tree, :m, :m] = np.linalg.inv(matrix[tree, :m, :m])
+        _invert(matrix[tree], tree_modes[tree + 1] - tree_modes[tree], inverse[tree])
 
 
 @kernel
@@ -274,10 +264,10 @@ def _broyden(tree_modes, inverse, change, residual_change, hy, sh):
 
 
 @kernel
-def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
-               has_follower, turning_loads, both_predictors, inverse_in, have_inverse,
-               position0, have_position0, work, out, inverse, position1, a_before,
-               have_before):
+def _step(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
+          has_follower, turning_loads, both_predictors, inverse_in, have_inverse,
+          position0, have_position0, views, out, inverse, position1, a_before,
+          have_before):
     """One generalized-alpha step (see ``rodsim.methods.chain.stepper``) from (q, v, a) (M,) each to
     out (3, M) = (q1, v1, a1), the loads held at the step's alpha_f point: world node forces
     ``node_force`` (N, 3) N, moments ``node_torque`` (N, 3) N m, follower loads
@@ -305,7 +295,7 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     iterate; at most ``iterations`` updates.
 
     ``position0`` (N, 3): the positions at q when ``have_position0`` (else computed);
-    writes position1 (N, 3) at q1; ``work``: float64 scratch of ``work_size``. Returns
+    writes position1 (N, 3) at q1; ``views``: ``_views`` of the scratch. Returns
     (residual evaluations, converged, work of the loads over the step J, matrices built).
     """
     (parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
@@ -314,8 +304,10 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
     edge_count = parent.size
     tree_count = tree_edges.size - 1
     mode_count = q.size
-    arrays, update, accepted, frame1, secant = _workspace(work, node_count, edge_count,
-                                                          mode_count)
+    arrays, update, accepted, frame1, secant = views
+    # Flags known at run time only: a literal True or False passed on would make numba
+    # compile the callee once per combination (``_residual``: 4 s each, measured).
+    yes, no = mode_count >= 0, mode_count < 0
     last, change, residual_change, hy, sh = secant
     qb, position, frame, base, joint = arrays[0], arrays[3], arrays[4], arrays[5], arrays[6]
     rotation, coefficient, force, torque = arrays[7], arrays[8], arrays[15], arrays[16]
@@ -334,26 +326,26 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
         for k in range(mode_count):
             a1[k] = -(0.5 - beta) / beta * a[k]
         neutral, scale = _residual(structure, q, v, a, a1, dt, settings, node_force,
-                                   node_torque, follower, has_follower, True, arrays)
-        accepted[:] = a1
+                                   node_torque, follower, has_follower, yes, arrays)
+        copy1(accepted, a1)
         used += 1
     if have_before and not both_predictors:
         for k in range(mode_count):
             a1[k] = 2.0 * a[k] - a_before[k]
     else:
-        a1[:] = a
+        copy1(a1, a)
     size, scale_a = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
-                              follower, has_follower, True, arrays)
+                              follower, has_follower, yes, arrays)
     used += 1
     if not size <= neutral:  # also on NaN
-        a1[:] = accepted
+        copy1(a1, accepted)
         size, _ = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
-                            follower, has_follower, False, arrays)
+                            follower, has_follower, no, arrays)
         used += 1
     else:
         scale = scale_a
     converged = not size > tolerance * scale
-    inverse[:] = inverse_in
+    copy3(inverse, inverse_in)
     fresh = both_predictors or not have_inverse
     renewed = 0
     previous = np.inf
@@ -383,13 +375,13 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
                 turn = max(turn, x * x + y * y + z * z)
         turn = math.sqrt(turn) * beta * dt * dt
         step = max_turn / turn if turn > max_turn else 1.0
-        accepted[:] = a1
-        last[:] = residual
+        copy1(accepted, a1)
+        copy1(last, residual)
         for _halving in range(5):
             for k in range(mode_count):
                 a1[k] = accepted[k] - step * update[k]
             size, _ = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
-                                follower, has_follower, False, arrays)
+                                follower, has_follower, no, arrays)
             used += 1
             if size < previous:
                 break
@@ -423,7 +415,7 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
         for k in range(mode_count):
             work_done += part[k] * (q1[k] - q[k])
     if have_position0:
-        position[:] = position0
+        copy2(position, position0)
     else:
         positions(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
                   rest_position, position, frame)
@@ -436,43 +428,93 @@ def chain_step(structure, q, v, a, dt, settings, iterations, node_force, node_to
 
 
 @kernel
+def _outputs(structure, nodes, q, rate, arrays, rotation_out, with_rotation):
+    """What a stored frame needs beyond the positions, at (q, rate): the node rotation
+    vectors into rotation_out (N, 3) when ``with_rotation``, and the kinetic energy
+    1/2 q'^T M(q) q' (J, returned): the points' velocities times their momenta. ``nodes``:
+    (clamped, first_child, incoming) of the chain; ``arrays``: ``_views``' scratch."""
+    (parent, start, end, load_end, length, relative, rest_frame, theta_modes, tree_edges,
+     tree_modes, eigenvalue, edge_mass, section_inertia, rest_position) = structure
+    zero, position, frame, base, joint, rotation, coefficient = arrays[2:9]
+    node_velocity, frame_velocity, node_acc, frame_acc = arrays[9:13]
+    node_momentum, frame_momentum = arrays[13], arrays[14]
+    pose(parent, start, end, length, relative, theta_modes, tree_edges, tree_modes, q,
+         rest_position, position, frame, base, joint, rotation, coefficient)
+    if with_rotation:
+        node_rotations(nodes[0], nodes[1], nodes[2], rest_frame, frame, rotation, rotation_out)
+    zero[:] = 0.0
+    motion(parent, start, end, length, theta_modes, tree_edges, tree_modes, frame, base, joint,
+           rotation, coefficient, rate, zero, node_velocity, frame_velocity, node_acc,
+           frame_acc)
+    consistent_mass(start, end, edge_mass, section_inertia, node_velocity, frame_velocity,
+                    node_momentum, frame_momentum)
+    total = 0.0
+    for n in range(node_velocity.shape[0]):
+        for i in range(3):
+            total += node_momentum[n, i] * node_velocity[n, i]
+    for e in range(frame_velocity.shape[0]):
+        for j in range(2):
+            for i in range(3):
+                total += frame_momentum[e, j, i] * frame_velocity[e, j, i]
+    return 0.5 * total
+
+
+@kernel
+def frame_outputs(structure, nodes, q, rate, work, rotation_out, with_rotation):
+    """``_outputs`` at (q, rate) (M,) with ``workspace`` arrays ``work``: the kinetic
+    energy (J), and the node rotations (N, 3) into rotation_out when ``with_rotation``."""
+    return _outputs(structure, nodes, q, rate, _views(work)[0], rotation_out, with_rotation)
+
+
+@kernel
 def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
                 has_follower, turning_loads, jump_first, inverse_in, have_inverse, position0,
                 have_position0, work, count, states, inverses, positions, works, used,
-                renewed, converged, have_inverses, a_before, have_before):
-    """Up to ``count`` consecutive ``chain_step`` calls under loads held constant, each
-    from the one before (the same arithmetic as the calls one by one: a block costs one
-    dispatch). The first step starts from (q, v, a) with ``inverse_in``/``have_inverse``
-    and ``position0``/``have_position0`` and ``a_before``/``have_before`` and uses both
+                renewed, converged, have_inverses, a_before, have_before, nodes,
+                with_outputs, rotations, kinetic):
+    """Up to ``count`` consecutive steps (``_step``) under loads held constant, each from
+    the one before (the same arithmetic as one call a step: a block costs one dispatch);
+    the one compiled entry point of a step (single steps are blocks of one). The first
+    step starts from (q, v, a) with ``inverse_in``/``have_inverse`` and
+    ``position0``/``have_position0`` and ``a_before``/``have_before`` and uses both
     predictors when ``jump_first``; the later ones carry the inverse matrices (held once
-    the first is built), positions and accelerations.
+    the first is built), positions and accelerations. ``work``: from ``workspace``.
 
     Writes, for step i: states[i] (3, M) (q1, v1, a1), inverses[i] (T, m_max, m_max),
     have_inverses[i] (whether a matrix is held after it), positions[i] (N, 3) at q1,
     works[i] J, used[i] residual evaluations, renewed[i] matrices built, converged[i].
-    Stops after the first step that does not converge; returns the steps written.
+    Stops after the first step that does not converge; returns the steps written. With
+    ``with_outputs`` also rotations[i] (N, 3) and kinetic[i] (J) at the step's end
+    (``_outputs``; ``nodes`` as there), so that storing a frame costs no call.
     """
+    views = _views(work)
+    yes = count >= 0  # a run-time True (see ``_step``)
     for i in range(count):
+        # One call site, so that ``_step`` is compiled once.
         if i == 0:
-            evaluations, ok, done, built = chain_step(
-                structure, q, v, a, dt, settings, iterations, node_force, node_torque,
-                follower, has_follower, turning_loads, jump_first, inverse_in, have_inverse,
-                position0, have_position0, work, states[0], inverses[0], positions[0],
-                a_before, have_before)
-            held = have_inverse or built > 0
+            q0, v0, a0, before, have_a = q, v, a, a_before, have_before
+            inverse0, have_matrix, start, have_start = (inverse_in, have_inverse, position0,
+                                                        have_position0)
+            jump = jump_first
         else:
             previous = states[i - 1]
-            evaluations, ok, done, built = chain_step(
-                structure, previous[0], previous[1], previous[2], dt, settings, iterations,
-                node_force, node_torque, follower, has_follower, turning_loads, False,
-                inverses[i - 1], have_inverses[i - 1], positions[i - 1], True, work,
-                states[i], inverses[i], positions[i], a if i == 1 else states[i - 2][2], True)
-            held = have_inverses[i - 1] or built > 0
+            q0, v0, a0 = previous[0], previous[1], previous[2]
+            before, have_a = (a if i == 1 else states[i - 2][2]), yes
+            inverse0, have_matrix = inverses[i - 1], have_inverses[i - 1]
+            start, have_start = positions[i - 1], yes
+            jump = not yes
+        evaluations, ok, done, built = _step(
+            structure, q0, v0, a0, dt, settings, iterations, node_force, node_torque,
+            follower, has_follower, turning_loads, jump, inverse0, have_matrix, start,
+            have_start, views, states[i], inverses[i], positions[i], before, have_a)
         used[i] = evaluations
         converged[i] = ok
         works[i] = done
         renewed[i] = built
-        have_inverses[i] = held
+        have_inverses[i] = have_matrix or built > 0
+        if with_outputs:
+            kinetic[i] = _outputs(structure, nodes, states[i, 0], states[i, 1], views[0],
+                                  rotations[i], yes)
         if not ok:
             return i + 1
     return count

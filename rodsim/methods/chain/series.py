@@ -78,6 +78,29 @@ def joint_vector(theta_modes, e, k0, m, values):
     return x, y, z
 
 
+# Array copies as loops: ``a[:] = b`` between arrays compiles numpy's broadcasting with its
+# shape-mismatch message (seconds of compile, measured), for shapes known to match.
+@kernel
+def copy1(out, values):
+    for i in range(values.shape[0]):
+        out[i] = values[i]
+
+
+@kernel
+def copy2(out, values):
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            out[i, j] = values[i, j]
+
+
+@kernel
+def copy3(out, values):
+    for i in range(values.shape[0]):
+        for j in range(values.shape[1]):
+            for k in range(values.shape[2]):
+                out[i, j, k] = values[i, j, k]
+
+
 @kernel
 def quadratic9(tx, ty, tz, first, second):
     """I + first [theta]x + second [theta]x^2, row-major 9-tuple."""
@@ -161,3 +184,31 @@ def djl_form(theta, coefficient, w, out):
     out[1, 2] -= sx
     out[2, 0] -= sy
     out[2, 1] += sx
+
+
+@kernel
+def log_vector(r):
+    """The rotation vector (angle in [0, pi]) of a rotation matrix given as a row-major
+    9-tuple, as ``rodsim.rotations.log_map``: near pi (cos t < -0.9) the axis comes from
+    the symmetric part, elsewhere t / sin t times the skew part (its series at small t)."""
+    sx, sy, sz = 0.5 * (r[7] - r[5]), 0.5 * (r[2] - r[6]), 0.5 * (r[3] - r[1])
+    cos = min(max(0.5 * (r[0] + r[4] + r[8] - 1.0), -1.0), 1.0)
+    sin = math.sqrt(sx * sx + sy * sy + sz * sz)
+    angle = math.atan2(sin, cos)
+    if cos >= -0.9:
+        ratio = (1.0 / horner(SERIES_A, angle * angle) if angle < SERIES_ANGLE
+                 else angle / max(sin, 1e-300))
+        return ratio * sx, ratio * sy, ratio * sz
+    # n n^T = (sym - cos I) / (1 - cos): the column of its largest diagonal entry
+    scale = 1.0 / (1.0 - cos)
+    d0, d1, d2 = (r[0] - cos) * scale, (r[4] - cos) * scale, (r[8] - cos) * scale
+    if d0 >= d1 and d0 >= d2:
+        ax, ay, az = d0, 0.5 * (r[1] + r[3]) * scale, 0.5 * (r[2] + r[6]) * scale
+    elif d1 >= d2:
+        ax, ay, az = 0.5 * (r[1] + r[3]) * scale, d1, 0.5 * (r[5] + r[7]) * scale
+    else:
+        ax, ay, az = 0.5 * (r[2] + r[6]) * scale, 0.5 * (r[5] + r[7]) * scale, d2
+    norm = math.sqrt(ax * ax + ay * ay + az * az)
+    sign = -1.0 if ax * sx + ay * sy + az * sz < 0.0 else 1.0
+    factor = sign * angle / norm
+    return factor * ax, factor * ay, factor * az

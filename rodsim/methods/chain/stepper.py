@@ -68,10 +68,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rodsim.methods.base import State
-from rodsim.methods.chain import kinematics, mechanics, newton
+from rodsim.methods.chain import newton
 from rodsim.methods.chain.basis import chain_modes
-from rodsim.methods.chain.structure import METHOD, RodChain, build_chain, refuse
-from rodsim.rotations import exp_map, log_map
+from rodsim.methods.chain.kernels import choose_kernels, kernel_modules
+from rodsim.methods.chain.structure import METHOD, build_chain, refuse
 
 REFRESH = 0.1  # renew the Newton matrix when an iteration shrinks the residual less than
 # tenfold (a renewal costs ~20 residuals; paper rod, 10 s at dt = 1/30: 0.057 renewals and
@@ -99,26 +99,6 @@ class ChainPose:
     frame_velocity: np.ndarray | None = None
 
 
-def node_rotations(chain: RodChain, pose: ChainPose) -> np.ndarray:
-    """(N, 3) rotation vectors of the node frames, rad: identity at clamped nodes, the
-    rotation of the incoming link at free ends and of the virtual link at branching nodes,
-    halfway through the joint to the next link elsewhere (Q_c exp(-theta_c / 2) Q_c0^T)."""
-    rotation = np.zeros((chain.node_count, 3))
-    free = ~chain.clamped
-    child = chain.first_child
-    inner = free & (child >= 0)
-    tip = free & (child < 0)  # free ends, and branching nodes (their virtual link)
-    if inner.any():
-        c = child[inner]
-        turn = pose.frame[c] @ exp_map(-0.5 * pose.rotation[c]) @ np.swapaxes(
-            chain.rest_frame[c], 1, 2)
-        rotation[inner] = log_map(turn)
-    if tip.any():
-        e = chain.incoming[tip]
-        rotation[tip] = log_map(pose.frame[e] @ np.swapaxes(chain.rest_frame[e], 1, 2))
-    return rotation
-
-
 # -- the stepper ------------------------------------------------------------------------------
 def generalized_alpha(spectral_radius: float) -> tuple[float, float, float, float]:
     """(alpha_m, alpha_f, beta, gamma) of Chung and Hulbert's method for rho_inf."""
@@ -140,7 +120,8 @@ class ChainStepper:
     method = METHOD
 
     def __init__(self, model, *, mode_count: int | None = None, joint_space: bool = False,
-                 static_shapes: bool = True) -> None:
+                 static_shapes: bool = True, kernels: str | None = None,
+                 steps: int | None = None) -> None:
         graph = getattr(model, "graph", None)
         if graph is None:
             raise ValueError(f"{METHOD} needs the model's graph")
@@ -174,8 +155,14 @@ class ChainStepper:
                     patterns.append(full)
         count = None if joint_space else (model.basis.mode_count if mode_count is None
                                           else mode_count)
+        # The kernels: compiled, or their interpreted twins (the same arithmetic,
+        # ``rodsim.methods.compiled``) while numba's cache lacks them (``kernels.py``).
+        self.kernels = kernels or choose_kernels(
+            chain, (3 * chain.edge_count if count is None else count) + len(patterns), steps)
+        self._kinematics, self._mechanics, self._newton = kernel_modules(self.kernels)
         self.basis = chain_modes(chain, count,
-                                 load_patterns=tuple(patterns) if static_shapes else ())
+                                 load_patterns=tuple(patterns) if static_shapes else (),
+                                 kinematics=self._kinematics, mechanics=self._mechanics)
         self.mode_count = self.basis.mode_count
         self.alpha_m, self.alpha_f, self.beta, self.gamma = generalized_alpha(
             model.solver.spectral_radius)
@@ -189,7 +176,10 @@ class ChainStepper:
         # state; the steps simulate still plans (0: unknown) and the next unplanned size.
         self._block, self._block_index, self._block_last = None, 0, None
         self._planned, self._block_size = 0, 1
-        self._kinetic = None
+        # Node rotations and kinetic energy of every step, computed inside its compiled
+        # call when every frame stores them (``plan_output``); else on demand.
+        self._with_outputs = False
+        self._outputs_key, self._outputs_value = None, None  # q -> (rotations, kinetic)
         self.block_steps = BLOCK_STEPS  # 1: step by step (the reference the tests compare with)
         self.unconverged_steps = 0
         self.iteration_count = 0
@@ -200,13 +190,16 @@ class ChainStepper:
                            chain.relative, chain.rest_frame, basis.theta, chain.tree_edges,
                            basis.tree_modes, basis.eigenvalue, chain.edge_mass,
                            chain.section_inertia, chain.rest_position)
-        self._work = np.empty(newton.work_size(chain.node_count, chain.edge_count,
-                                                self.mode_count))
+        self._work = newton.workspace(chain.node_count, chain.edge_count, self.mode_count)
         width = basis.theta.shape[2]
         # Stand-ins of the same types for an absent matrix and positions (one compiled step).
         self._no_matrix = np.zeros((chain.tree_count, width, width))
         self._no_position = np.zeros((chain.node_count, 3))
         self._no_acceleration = np.zeros(self.basis.mode_count)
+        self._no_rotations, self._no_kinetic = np.zeros((1, chain.node_count, 3)), np.zeros(1)
+        self._nodes = (np.ascontiguousarray(chain.clamped, dtype=np.bool_),
+                       np.ascontiguousarray(chain.first_child, dtype=np.int64),
+                       np.ascontiguousarray(chain.incoming, dtype=np.int64))
         self.matrix_count = 0
         values = {"alpha_m": self.alpha_m, "alpha_f": self.alpha_f, "beta": self.beta,
                   "gamma": self.gamma, "mass_damping": self.damping.mass,
@@ -245,8 +238,9 @@ class ChainStepper:
         ``frame`` (E, 3, 3)."""
         force, moment, follower = self.loads(t)
         force_out, moment_out = np.empty_like(force), np.empty_like(moment)
-        mechanics.world_loads(self.chain.load_end, self.chain.rest_frame, frame, force, moment,
-                            follower, self._has_follower, force_out, moment_out)
+        self._mechanics.world_loads(self.chain.load_end, self.chain.rest_frame, frame, force,
+                                    moment, follower, self._has_follower, force_out,
+                                    moment_out)
         return force_out, moment_out
 
     # -- kinematics -----------------------------------------------------------------------------
@@ -257,7 +251,7 @@ class ChainStepper:
         edges, nodes = chain.edge_count, chain.node_count
         out = (np.empty((nodes, 3)), np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
                np.empty((edges, 3, 3)), np.empty((edges, 3)), np.empty((edges, 5)))
-        kinematics.pose(chain.parent, chain.start, chain.end, chain.length, chain.relative,
+        self._kinematics.pose(chain.parent, chain.start, chain.end, chain.length, chain.relative,
                      basis.theta, chain.tree_edges, basis.tree_modes,
                      np.ascontiguousarray(q, dtype=np.float64), chain.rest_position, *out)
         position, frame, base, joint, rotation, coefficient = out
@@ -265,7 +259,7 @@ class ChainStepper:
         if rate is not None:
             node_velocity, frame_velocity = np.empty((nodes, 3)), np.empty((edges, 2, 3))
             rate = np.ascontiguousarray(rate, dtype=np.float64)
-            kinematics.motion(chain.parent, chain.start, chain.end, chain.length, basis.theta,
+            self._kinematics.motion(chain.parent, chain.start, chain.end, chain.length, basis.theta,
                            chain.tree_edges, basis.tree_modes, frame, base, joint, rotation,
                            coefficient, rate, np.zeros_like(rate), node_velocity,
                            frame_velocity, np.empty((nodes, 3)), np.empty((edges, 2, 3)))
@@ -278,11 +272,11 @@ class ChainStepper:
         chain, basis = self.chain, self.basis
         out = np.empty(basis.mode_count)
         edges = chain.edge_count
-        mechanics.generalized(chain.parent, chain.start, chain.end, chain.load_end, basis.theta,
-                            chain.tree_edges, basis.tree_modes, pose.position, pose.frame,
-                            pose.joint, np.ascontiguousarray(node_load),
-                            np.ascontiguousarray(frame_load), np.ascontiguousarray(node_moment),
-                            out, np.empty((edges, 3)), np.empty((edges, 3)))
+        self._mechanics.generalized(
+            chain.parent, chain.start, chain.end, chain.load_end, basis.theta,
+            chain.tree_edges, basis.tree_modes, pose.position, pose.frame, pose.joint,
+            np.ascontiguousarray(node_load), np.ascontiguousarray(frame_load),
+            np.ascontiguousarray(node_moment), out, np.empty((edges, 3)), np.empty((edges, 3)))
         return out
 
     def _mass_matrix(self, pose: ChainPose) -> np.ndarray:
@@ -293,11 +287,11 @@ class ChainStepper:
         axis, omega = np.zeros((edges, 3, width)), np.zeros((edges, 3, width))
         node_jacobian = np.zeros((nodes, 3, width))
         frame_jacobian = np.zeros((edges, 2, 3, width))
-        mechanics.jacobian(chain.parent, chain.start, chain.end, chain.length, basis.theta,
+        self._mechanics.jacobian(chain.parent, chain.start, chain.end, chain.length, basis.theta,
                          chain.tree_edges, basis.tree_modes, pose.frame, pose.joint, axis,
                          omega, node_jacobian, frame_jacobian)
         mass = np.zeros((chain.tree_count, width, width))
-        mechanics.mass_matrix(chain.start, chain.end, chain.edge_mass, chain.section_inertia,
+        self._mechanics.mass_matrix(chain.start, chain.end, chain.edge_mass, chain.section_inertia,
                             chain.tree_edges, basis.tree_modes, node_jacobian, frame_jacobian,
                             mass)
         return mass
@@ -305,8 +299,8 @@ class ChainStepper:
     def _apply_mass(self, node_value, frame_value) -> tuple[np.ndarray, np.ndarray]:
         chain = self.chain
         node_out, frame_out = np.empty_like(node_value), np.empty_like(frame_value)
-        mechanics.consistent_mass(chain.start, chain.end, chain.edge_mass, chain.section_inertia,
-                                np.ascontiguousarray(node_value),
+        self._mechanics.consistent_mass(chain.start, chain.end, chain.edge_mass,
+                                chain.section_inertia, np.ascontiguousarray(node_value),
                                 np.ascontiguousarray(frame_value), node_out, frame_out)
         return node_out, frame_out
 
@@ -342,7 +336,7 @@ class ChainStepper:
         moving = self.pose(q, rate)
         nodes, edges = chain.node_count, chain.edge_count
         node_acc, frame_acc = np.empty((nodes, 3)), np.empty((edges, 2, 3))
-        kinematics.motion(chain.parent, chain.start, chain.end, chain.length, basis.theta,
+        self._kinematics.motion(chain.parent, chain.start, chain.end, chain.length, basis.theta,
                        chain.tree_edges, basis.tree_modes, moving.frame, moving.base,
                        moving.joint, moving.rotation, moving.coefficient, rate,
                        self.damping.mass * rate, np.empty((nodes, 3)), np.empty((edges, 2, 3)),
@@ -359,6 +353,11 @@ class ChainStepper:
         returned): no block computed ahead runs past them. Without a plan the blocks grow
         1, 2, 4, ... ``BLOCK_STEPS`` along a run."""
         self._planned = max(int(count), 1)
+
+    def plan_output(self, *, every: int, rotations: bool, energy: bool) -> None:
+        """``simulate`` says what it stores: every ``every``-th step, with rotations and/or
+        energies. Stored every step, they are computed inside the steps' compiled call."""
+        self._with_outputs = every == 1 and (rotations or energy)
 
     def step(self, state: State) -> State:
         """The state one step later. A step whose Newton iterations do not converge is
@@ -402,11 +401,19 @@ class ChainStepper:
 
     def _serve(self, entry) -> State:
         """Hand out a step of the block: its statistics count now, as one step's would."""
-        _, after, position, used, renewed = entry
+        _, after, position, used, renewed, outputs = entry
         self.iteration_count += used
         self.matrix_count += renewed
         self._cache_key, self._cache_value = after.q, position
+        if outputs is not None:
+            self._outputs_key, self._outputs_value = after.q, outputs
         return after
+
+    def _output_arrays(self, size: int):
+        """(with_outputs, rotations (size, N, 3), kinetic (size,)) for ``chain_steps``."""
+        if not self._with_outputs:
+            return False, self._no_rotations, self._no_kinetic
+        return True, np.empty((size, self.chain.node_count, 3)), np.empty(size)
 
     def _start_block(self, state: State, planned: int) -> State:
         """Compute the steps from ``state`` ahead, up to the first that does not converge
@@ -428,9 +435,10 @@ class ChainStepper:
         renewed = np.empty(size, dtype=np.int64)
         converged = np.empty(size, dtype=np.bool_)
         held = np.empty(size, dtype=np.bool_)
+        with_outputs, rotations, kinetic = self._output_arrays(size)
         inverse = state.solver_matrix
         position0 = self._cache_value if state.q is self._cache_key else None
-        count = newton.chain_steps(
+        count = self._newton.chain_steps(
             self._structure, state.q, state.q_dot, state.q_ddot, self.dt, self.settings,
             self.solver.iterations, force, moment, follower, self._has_follower,
             self._turning_loads, state.time == 0.0,
@@ -438,7 +446,8 @@ class ChainStepper:
             self._no_position if position0 is None else position0, position0 is not None,
             self._work, size, states, inverses, positions, works, used, renewed, converged,
             held, self._no_acceleration if state.previous_q_ddot is None
-            else state.previous_q_ddot, state.previous_q_ddot is not None)
+            else state.previous_q_ddot, state.previous_q_ddot is not None, self._nodes,
+            with_outputs, rotations, kinetic)
         if not converged[0]:
             self.iteration_count += int(used[0])
             self.matrix_count += int(renewed[0])
@@ -458,12 +467,14 @@ class ChainStepper:
                                       held.tolist())
         qs, vs, accelerations = list(states[:, 0]), list(states[:, 1]), list(states[:, 2])
         inverses, positions = list(inverses), list(positions)
+        outputs = (list(zip(list(rotations), kinetic.tolist(), strict=False)) if with_outputs
+                   else [None] * count)
         for i in range(count):
             after = State(time=current.time + self.dt, q=qs[i], q_dot=vs[i],
                           q_ddot=accelerations[i], work=current.work + works[i],
                           solver_matrix=inverses[i] if held[i] else None,
                           previous_q_ddot=current.q_ddot)
-            entries.append((current, after, positions[i], used[i], renewed[i]))
+            entries.append((current, after, positions[i], used[i], renewed[i], outputs[i]))
             current = after
         self._block, self._block_index, self._block_last = entries, 1, current
         return self._serve(entries[0])
@@ -480,16 +491,23 @@ class ChainStepper:
             before = self.forcing.coefficients(t_alpha - dt)
             now = self.forcing.coefficients(t_alpha)
             jump = not (np.array_equal(before[0], now[0]) and np.array_equal(before[1], now[1]))
-        out = np.empty((3, self.basis.mode_count))
-        position = np.empty((self.chain.node_count, 3))
-        inverse_out = np.empty_like(self._no_matrix)
-        used, converged, work, renewed = newton.chain_step(
+        modes, nodes = self.basis.mode_count, self.chain.node_count
+        states, positions = np.empty((1, 3, modes)), np.empty((1, nodes, 3))
+        inverses = np.empty((1, *self._no_matrix.shape))
+        works = np.empty(1)
+        counts = np.empty((2, 1), dtype=np.int64)
+        flags = np.empty((2, 1), dtype=np.bool_)
+        self._newton.chain_steps(
             self._structure, q, v, a, dt, self.settings, self.solver.iterations, force,
             moment, follower, self._has_follower, self._turning_loads, jump,
             self._no_matrix if inverse is None else inverse, inverse is not None,
             self._no_position if position0 is None else position0, position0 is not None,
-            self._work, out, inverse_out, position,
-            self._no_acceleration if a_before is None else a_before, a_before is not None)
+            self._work, 1, states, inverses, positions, works, counts[0], counts[1],
+            flags[0], flags[1], self._no_acceleration if a_before is None else a_before,
+            a_before is not None, self._nodes, False, self._no_rotations, self._no_kinetic)
+        out, inverse_out, position = states[0], inverses[0], positions[0]
+        used, renewed = int(counts[0, 0]), int(counts[1, 0])
+        converged, work = bool(flags[0, 0]), float(works[0])
         self.iteration_count += used
         self.matrix_count += renewed
         if not renewed and inverse is None:
@@ -513,14 +531,28 @@ class ChainStepper:
         """(N, 3) node positions, m."""
         if state.q is self._cache_key:
             return self._cache_value
-        for _, after, position, _, _ in self._block or ():
+        for _, after, position, *_ in self._block or ():
             if state.q is after.q:
                 return position
         return self.pose(state.q).position
 
     def rotations(self, state: State) -> np.ndarray:
-        """(N, 3) rotation vectors of the node frames, rad (``node_rotations``)."""
-        return node_rotations(self.chain, self.pose(state.q))
+        """(N, 3) rotation vectors of the node frames, rad (``kinematics.node_rotations``)."""
+        return self._frame_outputs(state, with_rotation=True)[0]
+
+    def _frame_outputs(self, state: State, *, with_rotation: bool):
+        """(node rotations (N, 3) or None, kinetic energy J) at ``state``: those its step
+        computed, or one compiled call."""
+        if state.q is self._outputs_key:
+            return self._outputs_value
+        rotation = np.empty((self.chain.node_count, 3)) if with_rotation else None
+        kinetic = self._newton.frame_outputs(
+            self._structure, self._nodes, np.ascontiguousarray(state.q, dtype=np.float64),
+            np.ascontiguousarray(state.q_dot, dtype=np.float64), self._work,
+            self._no_rotations[0] if rotation is None else rotation, with_rotation)
+        if with_rotation:
+            self._outputs_key, self._outputs_value = state.q, (rotation, kinetic)
+        return rotation, kinetic
 
     def velocities(self, state: State) -> np.ndarray:
         """(N, 3) node velocities, m/s."""
@@ -534,23 +566,7 @@ class ChainStepper:
 
     def kinetic_energy(self, state: State) -> float:
         """1/2 q'^T M(q) q' (J): the links' motion and their sections' rotation."""
-        chain, basis = self.chain, self.basis
-        if self._kinetic is None:  # scratch for the one compiled call (the check's cost)
-            edges, nodes = chain.edge_count, chain.node_count
-            self._kinetic = (np.empty((nodes, 3)), np.empty((edges, 3, 3)),
-                             np.empty((edges, 3, 3)), np.empty((edges, 3, 3)),
-                             np.empty((edges, 3)), np.empty((edges, 5)), np.empty((nodes, 3)),
-                             np.empty((edges, 2, 3)), np.empty((nodes, 3)),
-                             np.empty((edges, 2, 3)), np.empty((nodes, 3)),
-                             np.empty((edges, 2, 3)))
-        out = self._kinetic
-        mechanics.kinetic_parts(chain.parent, chain.start, chain.end, chain.length,
-                              chain.relative, basis.theta, chain.tree_edges, basis.tree_modes,
-                              chain.rest_position, chain.edge_mass, chain.section_inertia,
-                              np.ascontiguousarray(state.q, dtype=np.float64),
-                              np.ascontiguousarray(state.q_dot, dtype=np.float64), *out)
-        node_velocity, frame_velocity, node_m, frame_m = out[6], out[7], out[10], out[11]
-        return 0.5 * float(np.sum(node_m * node_velocity) + np.sum(frame_m * frame_velocity))
+        return float(self._frame_outputs(state, with_rotation=False)[1])
 
     def strain_energy(self, state: State) -> float:
         """1/2 q^T Lambda q (J), the joints' elastic energy."""

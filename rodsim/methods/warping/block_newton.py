@@ -200,6 +200,9 @@ def _blocked_step(size, arguments):
      positions, fuse, components, out, local, component_evaluations) = arguments
     count = q.shape[0]
     m = data.shape[2]
+    # Flags known at run time only: literal True/False would make numba compile
+    # ``whole_pass`` once per combination (35 s each, measured), not once.
+    yes, no = count >= 0, count < 0
     q_hat = transition[:, 0, 0] * q + transition[:, 0, 1] * v
     v_hat = transition[:, 1, 0] * q + transition[:, 1, 1] * v
     b0 = load[:, 0]
@@ -217,8 +220,8 @@ def _blocked_step(size, arguments):
     converged = True
     if not implicit or not use_guess:
         whole_pass(size, (data, node_index, lane_mode, lane_component, loads, torque,
-                           coefficients, q, rest, value, jacobian, True, False, empty,
-                           False, q, empty, False, empty, False, active))
+                           coefficients, q, rest, value, jacobian, yes, no, empty,
+                           no, q, empty, no, empty, no, active))
         evaluations += 1
         for k in range(count):
             force[k] = value[k] + fixed[k]
@@ -263,9 +266,8 @@ def _blocked_step(size, arguments):
             missing[component] = not placed[component]
         if missing.any():
             whole_pass(size, (data, node_index, lane_mode, lane_component, loads,
-                               torque, coefficients, out[0], rest, value, jacobian, False,
-                               False, positions, True, q, empty, False, empty, False,
-                               missing))
+                               torque, coefficients, out[0], rest, value, jacobian, no,
+                               no, positions, yes, q, empty, no, empty, no, missing))
         written = True
     return evaluations, converged, written, jacobians
 

@@ -75,6 +75,7 @@ class ComponentStepper:
         self.model, self.method, self.basis = model, method, basis
         self.implicit = method == "modal_warping"
         self.warping = method != "linear_modal"
+        self.kernels = "numba" if HAVE_NUMBA and self.warping else "numpy"
         self.dt = model.dt
         self.forcing = forcing = model.forcing
         self.eigenvalue = basis.eigenvalue

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from rodsim.methods.warping.kernels import warp_positions
 from rodsim.rotations import rotate
 
 
@@ -36,6 +35,8 @@ def warped_positions(rest: np.ndarray, translation: np.ndarray, rotation: np.nda
                      q: np.ndarray, velocity_q: np.ndarray | None = None):
     """(N, 3) x0 + R~(Psi q) U q in m, and with ``velocity_q`` the velocities R(w) U q'
     (N, 3) m/s (the local velocities turned into the world, paper eq. 10), else None."""
+    from rodsim.methods.warping.kernels import warp_positions  # numba's, when installed
+
     return warp_positions(rest, translation, rotation, q, velocity_q)
 
 

@@ -15,6 +15,13 @@ node frames, positions by the closed-form warp (SPEC §2).
 - ``modal_warping_explicit``: the straightforward method, forces rotated by the frames of
   the step's start. At dt = 1/30 and heavy loads its lag turns into a limit cycle.
 
+Kernels. Graphs of fewer than ``vectorized.SMALL_NODES`` nodes (the paper's rods), runs
+with a moving support and machines without numba step in vectorized numpy
+(``.vectorized``): no compile, no numba import, and for small graphs about as fast. The
+others use the compiled kernels. The choice depends on the inputs only (never on what
+numba's cache holds), so a scene gives the same result on its first run and its second,
+and ``kernels`` ("numpy" or "numba") is recorded in the trajectory.
+
 Every step is exact for the load it holds, so the modal energy balance holds to rounding
 as for ``linear_modal``. A per-component basis (hair) steps in ``.components``.
 """
@@ -23,13 +30,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from rodsim.methods import compiled
 from rodsim.methods.base import Model, State
-from rodsim.methods.compiled import HAVE_NUMBA
 from rodsim.methods.linear_modal import LinearModalStepper
-from rodsim.methods.warping.blocks import blocked_pass, blocked_step
-from rodsim.methods.warping.kernels import rotated_force
-from rodsim.methods.warping.layout import block_loads, block_modes, has_torque
-from rodsim.methods.warping.reconstruct import EdgeStitcher, warped_positions
+from rodsim.methods.warping import vectorized
 
 
 def force_guess(state: State) -> np.ndarray | None:
@@ -50,6 +54,8 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
     the basis at each of their places, and ``propagator`` the stepper's in that order
     (``component_evaluations`` is then in that order too). Returns (q, q_dot, force) at
     the step's end, in the basis's order."""
+    from rodsim.methods.warping.blocks import blocked_step
+
     solver = stepper.model.solver
     q, q_dot, guess = state.q, state.q_dot, force_guess(state)
     if order is not None:
@@ -79,37 +85,65 @@ def _unpermuted(values: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 
 
-class WarpingStepper(LinearModalStepper):
-    """``modal_warping`` (``implicit=True``) and ``modal_warping_explicit``."""
+def choose_kernels(node_count: int, forcing) -> str:
+    """"numba" (the compiled blocked kernels) or "numpy" (``.vectorized``) for a graph of
+    ``node_count`` nodes under ``forcing``: numpy below ``vectorized.SMALL_NODES`` nodes,
+    with a moving support (its coupled load maps step in numpy at any size) and without
+    numba installed."""
+    if (node_count < vectorized.SMALL_NODES or forcing.motion is not None
+            or not compiled.HAVE_NUMBA):
+        return "numpy"
+    return "numba"
 
-    def __init__(self, model: Model, *, implicit: bool, stitched: bool = False) -> None:
+
+class WarpingStepper(LinearModalStepper):
+    """``modal_warping`` (``implicit=True``) and ``modal_warping_explicit``; ``kernels``
+    "numpy" or "numba" overrides ``choose_kernels`` (a resumed run keeps its own)."""
+
+    def __init__(self, model: Model, *, implicit: bool, stitched: bool = False,
+                 kernels: str | None = None) -> None:
         super().__init__(model)
         self.implicit = implicit
         self.method = ("modal_warping" if implicit else "modal_warping_explicit") + (
             "_edges" if stitched else "")
+        node_count = self.rest.shape[0]
+        self.kernels = kernels or choose_kernels(node_count, self.forcing)
+        if self.kernels == "numba" and not compiled.HAVE_NUMBA:
+            raise ValueError("the numba kernels need numba (the 'fast' extra)")
         self.stitcher = None
         if stitched:
+            from rodsim.methods.warping.reconstruct import EdgeStitcher
+
             if model.edge_nodes is None:
                 raise ValueError("modal_warping_edges needs the model's edge_nodes")
             self.stitcher = EdgeStitcher(self.rest, model.edge_nodes,
                                          model.basis.fixed_dof[:, :3].all(axis=1))
         self.world_values = np.ascontiguousarray(self.forcing.world_values)
-        self._identity = np.eye(self.eigenvalue.size)
-        self._system = np.empty((self.eigenvalue.size, self.eigenvalue.size))
+        m = self.eigenvalue.size
+        self._identity = np.eye(m)
         self._blocks = self._force_blocks = self._block_loads = None
         self._cached = (None, None)  # (q, positions) of the last fused step
+        self._turns = None  # vectorized.NodeTurns at the last step's end (numpy kernels)
         self.jacobian_count = 0
-        if HAVE_NUMBA:
-            # Blocked modes for the compiled kernels (rodsim.methods.warping.blocks); when the world
-            # loads act on every node (gravity) one pass gives the force and the positions.
-            node_count = self.rest.shape[0]
-            # Mode data stay float64: float32 was measured ~8% faster on blub_fish (the
-            # settled positions moved by 9e-8 m of 1.66 m), but a rigid motion would then
-            # keep edge lengths to 1e-7 only, not to rounding (tests/test_dynamics.py).
+        # Row views for the vectorized kernels: (3 n, m) and (6 n, m), the world loads'
+        # patterns (P, 6 n), and the rows of every node (positions).
+        world = self.world_phi.shape[0]
+        self._world_rows = self.world_phi.reshape(6 * world, m)
+        self._world_psi_rows = self.world_psi.reshape(3 * world, m)
+        self._load_rows = self.world_values.reshape(self.world_values.shape[0], 6 * world)
+        self._fused = self.forcing.world_nodes.size == node_count and bool(
+            np.array_equal(self.forcing.world_nodes, np.arange(node_count)))
+        if self.kernels == "numba":
+            from rodsim.methods.warping.layout import block_loads, block_modes, has_torque
+
+            # Blocked modes for the compiled kernels (rodsim.methods.warping.blocks); when
+            # the world loads act on every node (gravity) one pass gives the force and the
+            # positions. Mode data stay float64: float32 was measured ~8% faster on
+            # blub_fish (the settled positions moved by 9e-8 m of 1.66 m), but a rigid
+            # motion would then keep edge lengths to 1e-7 only, not to rounding
+            # (tests/test_dynamics.py).
             self._blocks = block_modes(self.phi, self.rest, np.arange(node_count))
             nodes = self.forcing.world_nodes
-            self._fused = nodes.size == node_count and bool(
-                np.array_equal(nodes, np.arange(node_count)))
             self._force_blocks = self._blocks if self._fused else block_modes(
                 self.phi[nodes], self.rest[nodes], nodes)
             self._block_loads = block_loads(self._force_blocks, self.world_values)
@@ -120,7 +154,7 @@ class WarpingStepper(LinearModalStepper):
         world_c, node_c = self.forcing.coefficients(t_mid)
         fixed = node_c @ self.node_modal  # follower loads: constant in the node frames
         maps = self._maps(t_mid)
-        if HAVE_NUMBA and maps is None:
+        if self.kernels == "numba" and maps is None:
             # The Newton matrix is renewed every step: carrying it across steps was measured
             # to cost more force evaluations than the Jacobian saves (fish, 8 modes, tolerance
             # 1e-8: with Broyden updates 3.0 evaluations per step against 2.02 and one
@@ -137,42 +171,63 @@ class WarpingStepper(LinearModalStepper):
                      previous_force=state.force)
 
     def _force(self, q, world_c, fixed, *, with_jacobian: bool):
-        value, jacobian = rotated_force(self.world_phi, self.world_psi, self.world_values,
-                                        world_c, q, with_jacobian=with_jacobian)
+        """(m,) modal force at amplitudes q and its Jacobian (or None)."""
+        if self.kernels == "numba":
+            from rodsim.methods.warping.kernels import rotated_force
+
+            value, jacobian = rotated_force(self.world_phi, self.world_psi, self.world_values,
+                                            world_c, q, with_jacobian=with_jacobian)
+            return value + fixed, jacobian
+        turns = vectorized.NodeTurns(self._world_psi_rows, q)
+        loads = (world_c @ self._load_rows).reshape(-1, 2, 3)
+        value, jacobian = vectorized.force(turns, self._world_rows, self.world_phi,
+                                           self.world_psi, loads, with_jacobian)
+        if self._fused:
+            self._turns = turns  # the positions at q need them too
         return value + fixed, jacobian
 
     def _step_numpy(self, state: State, world_c, fixed, maps):
-        """The step of ``kernels.warping_step`` in numpy, for any load maps (also the
+        """The step of ``blocks.blocked_step`` in numpy, for any load maps (also the
         coupled ones of a moving support)."""
         q_hat, v_hat = self._free_motion(state, maps)
-        b0, b1 = self._load_maps(maps)
+        if maps is None:  # diagonal maps: (m,) vectors
+            b0, b1 = self._b0, self._b1
+        else:
+            b0, b1 = self._load_maps(maps)
+        at = None  # the amplitudes of the last force evaluation, when they are q1
         if not self.implicit:
             force = self._force(state.q, world_c, fixed, with_jacobian=False)[0]
         else:
-            force = self._solve_force(q_hat, b0, world_c, fixed, state)
+            force, at = self._solve_force(q_hat, b0, world_c, fixed, state)
+        if b0.ndim == 1:
+            # q1 is the converged iterate's own array: its positions reuse that evaluation
+            q1 = at if at is not None else q_hat + b0 * force
+            return q1, v_hat + b1 * force, force
         return q_hat + b0 @ force, v_hat + b1 @ force, force
 
-    def _solve_force(self, q_hat, b0, world_c, fixed, state) -> np.ndarray:
+    def _solve_force(self, q_hat, b0, world_c, fixed, state):
         """Newton on r(f) = f - F(q^ + B0 f), the Jacobian taken once per step, started from
-        the extrapolated force of the last steps."""
+        the extrapolated force of the last steps. ``b0``: (m,) diagonal or (m, m). Returns
+        the force and the amplitudes q^ + B0 f it converged at (None if it did not)."""
         solver = self.model.solver
         force = force_guess(state)
         if force is None:
             force = self._force(state.q, world_c, fixed, with_jacobian=False)[0]
         system = None
+        diagonal = b0.ndim == 1
         for _ in range(solver.iterations):
-            value, jacobian = self._force(q_hat + b0 @ force, world_c, fixed,
-                                          with_jacobian=system is None)
+            trial = q_hat + (b0 * force if diagonal else b0 @ force)
+            value, jacobian = self._force(trial, world_c, fixed, with_jacobian=system is None)
             residual = force - value
             self.iteration_count += 1
             if (np.sqrt(residual @ residual)
                     <= solver.tolerance * (float(np.sqrt(value @ value)) + 1e-300)):
-                return force
+                return force, trial
             if system is None:
-                system = self._identity - jacobian @ b0
+                system = self._identity - (jacobian * b0 if diagonal else jacobian @ b0)
             force = force - np.linalg.solve(system, residual)
         self.unconverged_steps += 1
-        return force
+        return force, None
 
     def positions(self, state: State) -> np.ndarray:
         return self.positions_and_velocities(state, with_velocity=False)[0]
@@ -181,20 +236,30 @@ class WarpingStepper(LinearModalStepper):
         """(N, 3) R(w) U q': the local velocities turned into the world (paper eq. 10)."""
         return self.positions_and_velocities(state, with_velocity=True)[1]
 
+    def rotations(self, state: State) -> np.ndarray:
+        """(N, 3) rotation vectors w = Psi q of the node frames, rad."""
+        turns = self._turns
+        if turns is not None and turns.q is state.q:
+            return turns.w
+        return super().rotations(state)
+
     def positions_and_velocities(self, state: State, *, with_velocity: bool):
         cached_q, cached = self._cached
+        velocity_q = state.q_dot if with_velocity else None
         if cached_q is state.q and not with_velocity:
             positions, velocities = cached, None  # made by the step's last evaluation
         elif self._blocks is not None:
-            parts = blocked_pass(self._blocks, state.q, positions=True,
-                                 velocity_q=state.q_dot if with_velocity else None)
+            from rodsim.methods.warping.blocks import blocked_pass
+
+            parts = blocked_pass(self._blocks, state.q, positions=True, velocity_q=velocity_q)
             positions, velocities = parts["positions"], parts.get("velocities")
         else:
-            positions, velocities = warped_positions(
-                self.rest, self.translation, self.rotation, state.q,
-                state.q_dot if with_velocity else None)
+            turns = self._turns
+            if turns is None or turns.q is not state.q:
+                turns = vectorized.NodeTurns(self._rotation_rows, state.q)
+            positions, velocities = vectorized.positions(turns, self.rest,
+                                                         self._translation_rows, velocity_q)
         if self.stitcher is not None:
             positions = self.stitcher.positions(self.translation, self.rotation, state.q,
                                                 positions)
         return positions, velocities
-
