@@ -142,12 +142,21 @@ def _check_rigid_motions(scenario, graph, basis, loads) -> None:
 
 def build_model(scenario, graph, basis):
     """The ``methods.base.Model`` of a scenario on a graph with its modal basis (None for
-    a method that needs none)."""
-    from rodsim.fem.assembly import assemble, fixed_dof_mask
+    a method that needs none). K and M are assembled (scipy.sparse) for ``linear_full``
+    only; the others get M as an operator (``fem.assembly.ElementMass``: the gravity load,
+    initial velocities) and no K."""
+    from rodsim.fem.assembly import fixed_dof_mask
     from rodsim.methods.base import Model
     from rodsim.scene.loads import build_forcing, build_loads
 
-    stiffness, mass = assemble(graph)
+    if scenario.method == "linear_full":
+        from rodsim.fem.assembly import assemble
+
+        stiffness, mass = assemble(graph)
+    else:
+        from rodsim.fem.assembly import ElementMass
+
+        stiffness, mass = None, ElementMass(graph)
     loads = build_loads(scenario, graph, mass)
     fixed = fixed_dof_mask(graph) if basis is None else basis.fixed_dof
     if basis is not None:
@@ -192,6 +201,7 @@ def main(args) -> int:
     from rodsim.config import load_scenario
     from rodsim.errors import SimulationError
     from rodsim.fem.assembly import fixed_dof_mask
+    from rodsim.methods.compiling import announce
     from rodsim.methods.registry import FULL_METHODS, make_stepper
     from rodsim.scene.loads import initial_velocity
     from rodsim.simulate import ENERGY_NAMES, simulate
@@ -212,8 +222,6 @@ def main(args) -> int:
 
         return run_static(args, scenario, graph)
     model = build_model(scenario, graph, basis)
-    stepper = make_stepper(scenario.method, model)
-    state = stepper.initial_state(initial_velocity(scenario, graph))
     output = scenario.output
     energies = ENERGY_NAMES if output.energy else ()
     time = scenario.time
@@ -222,7 +230,6 @@ def main(args) -> int:
     full = scenario.method in FULL_METHODS
     attributes = {
         "method": scenario.method,
-        "mode_count": 0 if full else getattr(stepper, "mode_count", basis.mode_count),
         "dof_count": free_dofs,
         "dt": time.dt, "steps": time.steps, "every": output.every,
         "graph_digest": graph.digest(),
@@ -245,6 +252,15 @@ def main(args) -> int:
                   f"(t = {resume.checkpoint.state.time:.6g} s, {resume.frame_count} frames)")
     else:
         remove_stale_partials(args.output)
+    announce(scenario.method)  # names the method in the compile line, if numba compiles
+    # A resumed run steps with the kernels it started with (their results differ by more
+    # than rounding between numpy and numba for modal_warping).
+    stepper = make_stepper(scenario.method, model, steps=time.steps,
+                           kernels=resume.kernels if resume is not None else None)
+    state = stepper.initial_state(initial_velocity(scenario, graph))
+    attributes["mode_count"] = (0 if full
+                                else getattr(stepper, "mode_count", basis.mode_count))
+    attributes["kernels"] = getattr(stepper, "kernels", "numpy")
     with _StopOnSignal() as stop, TrajectoryWriter(
             args.output, node_count=graph.node_count, fields=output.fields,
             energies=energies, attributes=attributes, resume=resume) as writer:

@@ -50,8 +50,11 @@ class State:
 class Model:
     """What a stepper is bound to: the structure, its modes, its loads, damping and dt.
 
-    ``rest_position`` (N, 3) m; ``mass``, ``stiffness`` (6N, 6N) sparse, node-major;
-    ``basis`` the modes (None for a method that uses none: ``nonlinear_full``);
+    ``rest_position`` (N, 3) m; ``mass`` (6N, 6N), node-major: an operator (``M @ x``;
+    ``mass.tocsr()`` the sparse matrix, ``fem.assembly.ElementMass``) or a sparse matrix;
+    ``stiffness`` (6N, 6N) sparse, or None where the method needs no K (all but
+    ``linear_full``); ``basis`` the modes (None for a method that uses none:
+    ``nonlinear_full``);
     ``edge_nodes`` (E, 2), needed by ``modal_warping_edges`` only; ``graph`` (the
     ``RodGraph``), needed by ``modal_chain`` and ``nonlinear_full``; ``loads`` the
     scenario's ``LoadSet`` as given (world axes, gravity itself rather than a moving
