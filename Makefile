@@ -146,6 +146,7 @@ lint: $(STAMP) ## ruff
 	$(VENV)/bin/ruff check rodsim tests pipelines
 
 bench: $(STAMP) ## benchmarks: modes, steps, rendering (long; not part of the tests)
+	$(PY) pipelines/bench_cli.py --out $(OUT)/bench/cli.json  # what a user runs: rodsim run, cold and warm
 	$(PY) pipelines/bench_modes.py
 	$(PY) pipelines/bench_run.py --out $(OUT)/bench/run.json
 	$(PY) pipelines/bench_chain.py --out $(OUT)/bench/chain.json  # modal_chain vs modal_warping
