@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from rodsim.blas_threads import one_blas_thread
+
 if TYPE_CHECKING:  # scipy is imported where it is used: the cache check must not pay for it
     import scipy.sparse as sp
 
@@ -133,22 +135,6 @@ class EigenResult:
     operator_applications: int
 
 
-def _single_threaded():
-    """Limit BLAS/OpenMP pools to one thread (threadpoolctl, when installed).
-
-    numpy's bundled OpenBLAS (ARPACK's BLAS) and the system BLAS/OpenMP of CHOLMOD are
-    separate thread pools whose idle threads spin: alternating between them on two cores
-    made each solve 4x slower (measured on blub_fish: 8.5 s -> 2.2 s for the Lanczos part).
-    """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        import contextlib
-
-        return contextlib.nullcontext()
-    return threadpool_limits(limits=1)
-
-
 def lowest_eigenpairs(stiffness: sp.spmatrix, mass: sp.spmatrix, count: int, *,
                       shift: float, zero_tolerance: float, backend: str = "auto",
                       seed: int = 0, tolerance: float = 0.0,
@@ -163,7 +149,7 @@ def lowest_eigenpairs(stiffness: sp.spmatrix, mass: sp.spmatrix, count: int, *,
         tolerance: ARPACK's relative tolerance on the Ritz values (0: machine precision).
         on_solve: called after every operator application (progress display).
     """
-    with _single_threaded():
+    with one_blas_thread():
         return _lowest_eigenpairs(stiffness, mass, count, shift=shift,
                                   zero_tolerance=zero_tolerance, backend=backend, seed=seed,
                                   tolerance=tolerance, on_solve=on_solve)
@@ -353,7 +339,7 @@ def block_eigenpairs(stiffness: sp.spmatrix, mass: sp.spmatrix, dofs: np.ndarray
     ``tolerance``: the relative change of the wanted Ritz values that ends the iteration
     (or a change that stalls below 1e-6: rounding).
     """
-    with _single_threaded():
+    with one_blas_thread():
         return _block_eigenpairs(stiffness, mass, dofs, count, shift=shift,
                                  zero_tolerance=zero_tolerance, backend=backend, seed=seed,
                                  tolerance=tolerance, max_iterations=max_iterations)
