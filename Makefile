@@ -7,17 +7,25 @@ SHELL := /bin/bash
 VENV    := .venv
 PY      := $(VENV)/bin/python
 RODSIM  := $(VENV)/bin/rodsim
-STAMP   := $(VENV)/.installed
 OUT     := outputs
 APT_PACKAGES := libosmesa6 libsuitesparse-dev libopenblas0-pthread
 EXTRAS  := fast,render,plot,progress,export,peers,dev
+# `make demo` on its own installs what the demo uses (rendering, progress bars): its rod
+# steps in numpy and needs no numba, CHOLMOD, MuJoCo or USD. Any other goal installs every
+# extra (pip adds only what is missing). One stamp per set of extras.
+ifeq ($(strip $(MAKECMDGOALS)),demo)
+APT_PACKAGES := libosmesa6
+EXTRAS  := render,progress
+endif
+comma   := ,
+STAMP   := $(VENV)/.installed-$(subst $(comma),-,$(EXTRAS))
 
 help: ## list the targets
 	@grep -hE '^[a-zA-Z_%/.-]+:.*## ' $(MAKEFILE_LIST) | \
 	  awk -F':.*## ' '{printf "  \033[1m%-12s\033[0m %s\n", $$1, $$2}'
 
 # -- set-up ---------------------------------------------------------------------------------
-setup: $(STAMP) ## create .venv and install rodsim with its extras (and Debian packages as root)
+setup: $(STAMP) ## create .venv and install rodsim with every extra (and Debian packages as root)
 
 $(STAMP): pyproject.toml scripts/setup.sh
 	bash scripts/setup.sh "$(VENV)" "$(EXTRAS)" "$(APT_PACKAGES)"
