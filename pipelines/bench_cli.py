@@ -22,6 +22,9 @@ their storing excluded). Medians of ``--repeats`` runs, same session:
   rotations every step, energies at their default (on): steps/s of the stepping loop as
   ``rodsim run`` prints it (the warm cache), and of the whole process; target 1,000.
 
+- what each stored field costs: the loop's steps/s with positions only, with rotations,
+  with energies and with both (the default), every frame stored, on both scenes.
+
 Each target prints PASS or FAIL. In-process rows (``pipelines/bench_run.py``,
 ``bench_peers.py``) explain where the time goes; these are the user's numbers.
 """
@@ -173,6 +176,35 @@ def fish_row(folder: Path, repeats: int) -> dict:
     return {"loop_steps_per_s": loop, "process_steps_per_s": process}
 
 
+OUTPUTS = {"positions": "fields: [position], energy: false",
+           "positions, rotations": "fields: [position, rotation], energy: false",
+           "positions, energies": "fields: [position], energy: true",
+           "positions, rotations, energies (default)": "fields: [position, rotation], energy: true"}
+
+
+def field_rows(folder: Path, repeats: int, *, fish: bool) -> dict:
+    """What each stored field costs: the stepping loop's steps/s as ``rodsim run`` prints
+    it, every frame stored, for each output of ``OUTPUTS``: the paper rod with modal_chain
+    and (``fish``) blub_fish with modal_warping, warm caches."""
+    scenes = [("paper rod, modal_chain", PAPER_SCENARIO.format(method="modal_chain"),
+               folder / "paper_rod.graph.h5", folder / "paper_rod.modes.h5",
+               folder / "warm_modal_chain")]
+    if fish:
+        scenes.append(("blub_fish, modal_warping", FISH_SCENARIO.split("output:")[0],
+                       folder / "blub_fish.graph.h5", folder / "blub_fish.modes.h5",
+                       folder / "warm_fish"))
+    rows = {}
+    for name, base, graph, modes, cache in scenes:
+        for output, text in OUTPUTS.items():
+            scenario = folder / "fields.yaml"
+            scenario.write_text(f"{base}output: {{every: 1, {text}}}\n")
+            arguments = _run_arguments(scenario, graph, modes, folder / "fields.h5")
+            rates = [float(_RATE.findall(rodsim(arguments, cache=cache)[1])[-1])
+                     for _ in range(repeats)]
+            rows[f"{name}: {output}"] = rates
+    return rows
+
+
 def _verdict(ok: bool) -> str:
     return "PASS" if ok else "FAIL"
 
@@ -205,6 +237,12 @@ def report(results: dict) -> list[str]:
     lines.append(f"blub_fish, rodsim run, positions and rotations every step, energies on: "
                  f"{loop:.0f} steps/s (stepping loop, as printed), {process:.0f} steps/s "
                  f"(whole process); target >= {FISH_TARGET:g}: {_verdict(loop >= FISH_TARGET)}")
+    if results.get("fields"):
+        lines.append("what each stored field costs (stepping loop, every frame stored, "
+                     "median steps/s and us a step)")
+        for name, rates in results["fields"].items():
+            rate = statistics.median(rates)
+            lines.append(f"  {name:62s} {rate:9.0f} steps/s {1e6 / rate:8.1f} us")
     return lines
 
 
@@ -220,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
                    "mujoco": mujoco_row(folder, args.repeats),
                    "fish": (fish_row(folder, args.repeats) if not args.skip_fish else
                             {"loop_steps_per_s": [math.nan], "process_steps_per_s": [math.nan]})}
+        results["fields"] = field_rows(folder, args.repeats, fish=not args.skip_fish)
     for line in report(results):
         print(line)
     args.out.parent.mkdir(parents=True, exist_ok=True)
