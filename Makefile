@@ -154,6 +154,7 @@ bench: $(STAMP) ## benchmarks: modes, steps, rendering (long; not part of the te
 	$(PY) pipelines/bench_export.py -o $(OUT)/bench_export
 	$(PY) pipelines/bench_peers.py --output $(OUT)/bench/peers.csv  # rows need the peers extra
 	$(PY) pipelines/bench_render.py --out $(OUT)/bench/render
+	$(PY) pipelines/bench_full.py --out $(OUT)/bench/full  # nonlinear_full: lattice, cgal_dino, blub_fish vs targets
 	$(PY) pipelines/reference_convergence.py --json $(OUT)/bench/reference_convergence.json
 
 # -- report: error against run time, and stability (issue 7) ---------------------------------

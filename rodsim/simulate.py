@@ -177,6 +177,8 @@ def simulate(stepper: Stepper, state: State, *, steps: int, every: int = 1,
     _frame(stepper, state, fields, gravity)
     stepper.iteration_count = resume_from.iteration_count if resume_from else 0
     stepper.unconverged_steps = resume_from.unconverged_steps if resume_from else 0
+    if reset := getattr(stepper, "reset_statistics", None):  # its own counters, if any
+        reset()
     if plan := getattr(stepper, "plan_steps", None):  # no steps computed ahead past the end
         plan(steps - first_step + 1)
     bar = progress(steps, progress_description or stepper.method)

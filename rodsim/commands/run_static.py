@@ -59,6 +59,7 @@ def run_static(args, scenario, graph) -> int:
         "modes_digest": sha256_file(args.modes) if args.modes else "",
         "scenario_text": scenario.text, "wall_time_s": wall, "cpu_time_s": cpu,
         "static_complete": path.complete, "static_iterations": path.iterations,
+        "static_matrices": path.matrices,
         "static_message": path.message,
         "limit_load_factor": (float("nan") if path.limit_load_factor is None
                               else float(path.limit_load_factor)),
@@ -78,7 +79,8 @@ def run_static(args, scenario, graph) -> int:
             writer.append(factor, **arrays)
     reached = path.steps[-1][0] if path.steps else 0.0
     print(f"{args.output}: static {scenario.method}: {len(path.steps)} load steps to load "
-          f"factor {reached:.6g} of 1 in {wall:.3g} s ({path.iterations} Newton updates)")
+          f"factor {reached:.6g} of 1 in {wall:.3g} s ({path.iterations} Newton updates, "
+          f"{path.matrices} matrices)")
     if not path.complete:
         print(f"rodsim run: {path.message}", file=sys.stderr)
     return 0

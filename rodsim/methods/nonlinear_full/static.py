@@ -58,6 +58,11 @@ from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, ne
 from rodsim.rotations import exp_map, log_map
 from rodsim.scene.loads import LoadSet
 
+# Newton updates after which an increment that can still be halved is given up unless
+# converging (its correction below 1% of its largest): the converged increments of
+# cgal_dino and blub_fish took 9-13 updates, and converge from their 10th.
+PATIENCE = 10
+
 
 @dataclass(frozen=True)
 class StaticPath:
@@ -73,6 +78,7 @@ class StaticPath:
             message says which), else None.
         message: what happened, one line.
         iterations: Newton updates in all.
+        matrices: tangent matrices factorized in all (Newton's and the stability checks').
     """
 
     steps: tuple[tuple[float, State], ...]
@@ -80,6 +86,7 @@ class StaticPath:
     limit_load_factor: float | None
     message: str
     iterations: int
+    matrices: int = 0
 
     @property
     def final(self) -> State | None:
@@ -146,8 +153,9 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     solver = SparseSolver(model.scatter)
     free = model.free
 
-    def solve(start, factor, origin):
-        """Newton at load factor ``factor`` from ``start``; ``origin``: the last equilibrium."""
+    def solve(start, factor, origin, patience=0):
+        """Newton at load factor ``factor`` from ``start`` (``system.newton``'s
+        ``patience``); ``origin``: the last equilibrium."""
         prescribed = _interpolated(supports, target, factor)
         factors = full.scaled(factor)
         start = supports.impose(prescribed, *start)
@@ -170,7 +178,7 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
         outcome = newton(evaluate, start, move=move, solver=solver, weights=model.weights,
                          update_weights=model.update_weights, increment=increment,
                          rounding=model.rounding,
-                         tolerance=tolerance, iterations=iterations)
+                         tolerance=tolerance, iterations=iterations, patience=patience)
         stable = None
         if outcome.converged and symmetric and solver.use_cholmod:
             # Newton's last factorization may be older than the equilibrium (or absent: the
@@ -202,8 +210,12 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
         trial = factor + step_size
         if trial > 1.0 - 1e-12:  # not a sliver of an increment left by rounding
             trial = 1.0
+        # An increment that can still be halved is given up after PATIENCE updates unless
+        # Newton is converging by then: halving it is cheaper than wandering on (the
+        # increments beyond the dino's limit point took all 30 updates to fail).
         outcome, stable = solve(secant(point, previous, (trial - factor) / last_step
-                                       if last_step else 0.0), trial, point)
+                                       if last_step else 0.0), trial, point,
+                                0 if 0.5 * step_size < min_increment else PATIENCE)
         total += outcome.iterations
         if outcome.converged and stable is False:
             low, high = factor, trial
@@ -245,4 +257,4 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     if complete:
         message = f"equilibrium at full load in {len(steps)} increments, {total} updates"
     return StaticPath(steps=tuple(steps), complete=complete, limit_load_factor=limit,
-                      message=message, iterations=total)
+                      message=message, iterations=total, matrices=solver.factorizations)

@@ -68,6 +68,11 @@ from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, ne
 from rodsim.rotations import exp_map, left_jacobian, log_map
 from rodsim.scene.loads import LoadSet, Profile
 
+# Newton keeps a step's matrix while the updates it gives are predicted to reach the
+# tolerance in at most this many more residuals: a matrix costs about 6 residuals on the
+# lattice (13 against 2.3 ms), and at most 3 stale updates keep the step within
+# ``solver.iterations`` (no more split steps: measured 3 of 300 with 2, 3 or 4).
+STALE_UPDATES = 3
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
 
 
@@ -169,6 +174,16 @@ class NonlinearFullStepper:
         self.unconverged_steps = 0  # always 0: an unconverged step is refused
         self.split_steps = 0
 
+    @property
+    def matrix_count(self) -> int:
+        """Newton matrices factorized by the steps so far (Newton statistics)."""
+        return self._linear.factorizations
+
+    def reset_statistics(self) -> None:
+        """Count matrices and split steps from here (``simulate`` after its warm-up)."""
+        self._linear.factorizations = 0
+        self.split_steps = 0
+
     # -- state ----------------------------------------------------------------------------
     def _unpack(self, state: State):
         n = self.model.node_count
@@ -260,7 +275,7 @@ class NonlinearFullStepper:
                          increment=lambda z: float(np.linalg.norm(model.update_weights * z)),
                          rounding=model.rounding,
                          tolerance=self.solver.tolerance, iterations=self.solver.iterations,
-                         damped=False)
+                         damped=False, stale_updates=STALE_UPDATES)
         self.iteration_count += outcome.iterations
         if not outcome.converged:
             return None, outcome.reason

@@ -112,6 +112,7 @@ class SparseSolver:
         self._symbolic = None
         self._solve: Callable[[np.ndarray], np.ndarray] | None = None
         self.positive_definite: bool | None = None
+        self.factorizations = 0  # matrices factorized (Newton statistics)
 
     def _cholesky(self, matrix: sp.csr_matrix):
         """(CHOLMOD's solve, positive definite) for a symmetric matrix of the pattern;
@@ -136,6 +137,7 @@ class SparseSolver:
         """Prepare ``solve`` for the (n, n) CSR ``matrix`` of the pattern."""
         self.positive_definite = None
         self._solve = None
+        self.factorizations += 1
         if self.use_cholmod:
             base = matrix if symmetric else self.scatter.symmetric_part(matrix)
             cholesky, definite = self._cholesky(base)
@@ -232,14 +234,26 @@ class Linearization:
 
 LINE_SEARCH_HALVINGS = 5
 REFRESH = 0.01  # keep the factorization while each correction shrinks 100-fold
+PROGRESS = 0.01  # ``patience``: converging once the correction is below this of the largest
 SLOW = (0.7, 4)  # damped Newton gives up after 4 slow updates in a row (see ``newton``)
+
+
+def _stale_pays(rate: float, reduction: float, budget: int, left: int) -> bool:
+    """Whether updates with the factorization at hand, contracting the residual by ``rate``
+    each (the last update's), reach the ``reduction`` still needed in at most ``budget``
+    updates (and within the ``left`` updates allowed): cheaper than a new matrix when a
+    matrix costs more than ``budget`` residuals."""
+    if budget <= 0 or not 0.0 < rate < 1.0 or reduction >= 1.0:
+        return budget > 0 and reduction >= 1.0
+    needed = np.log(reduction) / np.log(rate)
+    return bool(needed <= min(budget, left))
 
 
 def newton(evaluate: Callable[[object], Linearization], start: object, *,
            move: Callable[[object, np.ndarray, float], object], solver: SparseSolver,
            weights: np.ndarray, update_weights: np.ndarray, tolerance: float,
            iterations: int, increment: Callable[[object], float], rounding: float = 0.0,
-           damped: bool = True) -> NewtonOutcome:
+           damped: bool = True, stale_updates: int = 0, patience: int = 0) -> NewtonOutcome:
     """Newton iterations on r(point) = 0 from ``start``, at most ``iterations`` updates.
 
     ``move(point, update, step)`` is the point moved by ``step`` times the update (n,)
@@ -264,7 +278,14 @@ def newton(evaluate: Callable[[object], Linearization], start: object, *,
     that is not finite or turns an element past its limit (any ``SimulationError`` of
     ``evaluate``) is always rejected. The factorization is kept while the corrections shrink
     ``REFRESH``-fold per update (the simplified correction is then the next update) and
-    renewed otherwise, or when a kept one fails the test.
+    renewed otherwise, or when a kept one fails the test. Undamped, with ``stale_updates``
+    k > 0, it is also kept when the last update's contraction of the residual, repeated,
+    reaches the tolerance in at most k more updates (modified Newton: cheaper where a
+    matrix costs more than k residuals; the tolerance tests are the same).
+
+    ``patience`` p > 0: give up after p updates unless converging by then (the last update
+    below ``PROGRESS`` of the largest), for callers with a cheaper fallback than wandering
+    on (statics halves the increment).
     """
     point = start
     try:
@@ -272,12 +293,16 @@ def newton(evaluate: Callable[[object], Linearization], start: object, *,
     except SimulationError as error:
         return NewtonOutcome(point, False, 0, np.inf, 0.0, str(error), error)
     norm = float(np.linalg.norm(weights * current.residual))
-    update, refactor, reused, slow = None, True, False, 0
+    update, refactor, reused, slow, largest, size = None, True, False, 0, 0.0, 0.0
     for iteration in range(iterations + 1):
         if norm <= tolerance * current.scale:
             return NewtonOutcome(point, True, iteration, norm, current.scale, "converged")
         if iteration == iterations:
             break
+        if patience and iteration >= patience and size > PROGRESS * largest:
+            return NewtonOutcome(point, False, iteration, norm, current.scale,
+                                 f"not converging after {iteration} updates (the last was "
+                                 f"{size / largest:.1%} of the largest)")
         if refactor:
             solver.factorize(current.matrix(), symmetric=current.symmetric)
             refactor, reused = False, False
@@ -318,9 +343,14 @@ def newton(evaluate: Callable[[object], Linearization], start: object, *,
                                  failure)
         # Keep the factorization while convergence is fast: the simplified correction
         # (damped) or the residual (undamped) shrank REFRESH-fold.
-        keep = step == 1.0 and (change <= REFRESH * size if damped
-                                else trial_norm <= REFRESH * norm)
+        if damped:
+            keep = step == 1.0 and change <= REFRESH * size
+        else:
+            keep = step == 1.0 and (trial_norm <= REFRESH * norm or _stale_pays(
+                trial_norm / norm, tolerance * candidate.scale / trial_norm, stale_updates,
+                iterations - iteration - 2))
         point, current, norm = trial, candidate, trial_norm
+        largest = max(largest, size)
         if damped:
             slow = slow + 1 if step < 1.0 or change >= SLOW[0] * size else 0
             if slow == SLOW[1]:
