@@ -58,8 +58,14 @@ from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, ne
 from rodsim.rotations import exp_map, log_map
 from rodsim.scene.loads import LoadSet
 
+# The first increment is halved (from 1 / increments) until its linear solution moves no
+# node by more than this fraction of its bounding box's diagonal. Measured under gravity
+# (linear reach at full load: cgal_dino 22 m, diagonal 2.05 m; blub_fish 2.2 m, 1.79 m),
+# Newton from rest converged at 3.4% and 3.0% (load factors 0.0031, 0.025) and failed at
+# 6.8% and 6.1% (0.0063, 0.05) after 10 to 30 updates.
+FIRST_REACH = 0.05
 # Newton updates after which an increment that can still be halved is given up unless
-# converging (its correction below 1% of its largest): the converged increments of
+# converging (``system.PROGRESS``): the converged increments of
 # cgal_dino and blub_fish took 9-13 updates, and converge from their 10th.
 PATIENCE = 10
 
@@ -114,6 +120,20 @@ class _StaticLinearization(Linearization):
             node = np.zeros((model.node_count, 6, 6))
             node[model.loads.follower_nodes] = blocks["follower"]
         return model.scatter.matrix(element, node)
+
+
+def _linear_reach(model: NonlinearModel, solver: SparseSolver, full, symmetric: bool
+                  ) -> float:
+    """The largest node displacement (m) of the linear solution at rest under the full
+    loads (one factorization of the rest tangent); 0 where it cannot be had."""
+    evaluation = model.evaluate(model.rest, np.repeat(np.eye(3)[None], model.node_count,
+                                                      axis=0), full)
+    linearization = _StaticLinearization(evaluation, symmetric)
+    solver.factorize(linearization.matrix(), symmetric=symmetric)
+    update = np.zeros(6 * model.node_count)
+    update[model.free] = solver.solve(-linearization.residual)
+    reach = float(np.linalg.norm(update.reshape(-1, 6)[:, :3], axis=1).max())
+    return reach if np.isfinite(reach) else 0.0
 
 
 def _interpolated(supports: Supports, target: Prescribed, factor: float) -> Prescribed:
@@ -203,6 +223,11 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     point = (model.rest.copy(), np.repeat(np.eye(3)[None], model.node_count, axis=0))
     previous, last_step = None, 0.0
     factor, step_size, first = 0.0, 1.0 / increments, 1.0 / increments
+    if time is None or not supports.moving:  # the loads alone move it: r(rest) ~ lambda
+        reach = _linear_reach(model, solver, full, symmetric)
+        size = float(np.linalg.norm(np.ptp(model.rest, axis=0)))
+        while reach * step_size > FIRST_REACH * size and 0.5 * step_size >= min_increment:
+            step_size *= 0.5  # the halvings Newton would fail through otherwise
     steps: list[tuple[float, State]] = []
     total = 0
     limit, message = None, ""

@@ -234,7 +234,9 @@ class Linearization:
 
 LINE_SEARCH_HALVINGS = 5
 REFRESH = 0.01  # keep the factorization while each correction shrinks 100-fold
-PROGRESS = 0.01  # ``patience``: converging once the correction is below this of the largest
+# ``patience``: converging once the last update is below this fraction of the largest (the
+# statics given up at 10 updates were at 4-11% of it; two at 1.4% and 1.7% converged later)
+PROGRESS = 0.025
 SLOW = (0.7, 4)  # damped Newton gives up after 4 slow updates in a row (see ``newton``)
 
 
