@@ -19,7 +19,8 @@ machine's load average before and after (the machine may be shared: compare runs
 session). Writes bench_full.json and bench_full.csv under ``--out``.
 
 Usage: python pipelines/bench_full.py [--out outputs/bench/full] [--cases lattice,cgal_dino]
-       [--repeats N]   (N runs a case, the median time is judged)
+       [--repeats N] [--static-repeats M]   (runs of the lattice, default 3, and of each
+       static case, default 1; the median wall time is judged)
 """
 
 from __future__ import annotations
@@ -113,7 +114,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=ROOT / "outputs/bench/full")
     parser.add_argument("--cases", default=",".join(TARGETS_S))
-    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--repeats", type=int, default=3, help="runs of the lattice")
+    parser.add_argument("--static-repeats", type=int, default=1,
+                        help="runs of each static case (minutes each)")
     args = parser.parse_args()
     names = [name for name in args.cases.split(",") if name]
     unknown = set(names) - set(TARGETS_S)
@@ -122,7 +125,8 @@ def main() -> None:
     cases = prepare(args.out)
     rows, summary = [], []
     for name in names:
-        runs = [run_case(name, *cases[name], args.out) for _ in range(args.repeats)]
+        repeats = args.repeats if name == "lattice" else args.static_repeats
+        runs = [run_case(name, *cases[name], args.out) for _ in range(repeats)]
         rows += runs
         wall = statistics.median(run["wall_s"] for run in runs)
         verdict = "PASS" if wall < TARGETS_S[name] else "FAIL"
