@@ -1,13 +1,17 @@
 """Static equilibrium of the geometrically exact model by load stepping with Newton.
 
 The loads (at their full values, or at the profiles' values at ``time``) are applied as
-lambda times their value, lambda from 0 to 1 in ``increments`` equal increments at first.
+lambda times their value, lambda from 0 to 1 in increments of 1 / ``increments`` at most.
+The first is halved until the linear solution under it moves no node by more than
+``FIRST_REACH`` of the structure's diagonal (one factorization of the rest tangent: soft
+structures, whose Newton from rest fails at larger increments after 10 to 30 updates).
 Each increment starts from the last equilibrium moved on by the secant of the last
 increment and is solved by Newton (``system.newton``) on the positions and, by
 multiplicative spatial increments R <- exp([dphi]) R, the rotations. An increment that
-does not converge is halved; one that converges easily lets the next grow back (up to
-the first size). A moving support, given with ``time``, is carried to its pose at that
-time along with the loads (Q^lambda, lambda d).
+does not converge is halved (one that could still be halved is given up after
+``PATIENCE`` updates unless Newton is converging by then); one that converges easily
+lets the next grow back (up to 1 / ``increments``). A moving support, given with
+``time``, is carried to its pose at that time along with the loads (Q^lambda, lambda d).
 
 Tangent: for conservative loads (no follower loads, no fixed-direction moments: gravity
 and world forces are) the second derivative of the potential energy in the exponential
@@ -32,9 +36,12 @@ has no unique equilibrium; ``solve_static`` refuses it, naming a node of the par
 Measured (shared 2-core machine, 8 mm rubber meshes of 1.4 m under their own weight):
 blub_fish (10,786 nodes, 32,352 rods) at 0.098 m/s^2 in 61 s (13.6 mm sag); at 9.8 m/s^2
 its path reaches a limit point at load factor 0.0406-0.0422 (0.40 m/s^2, 0.18 m sag) in
-314 s wall (106 matrices, 0.42 s to form and 0.65-0.84 s to factorize each); cgal_dino
-(3,916 nodes, 11,742 rods) at 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2 it has fallen over by
-load factor 0.109 (1.07 m/s^2, 2.6 m), where an element end reaches pi/2: 136-204 s.
+197 s wall at load 3-3.5 (96 updates, 89 matrices; 112 and 106 before the first-increment
+and patience rules: 314 s quiet, 395 s at load 2-4; 0.42 s to form and 0.65-0.84 s to
+factorize each); cgal_dino (3,916 nodes, 11,742 rods) clamped by its feet, gravity
+along -z: at 9.8 m/s^2 a limit point at 0.0203-0.0219 in 78 s wall, 47 s CPU at load
+3-3.5 (123 updates, 113 matrices; before 219 and 204: 96 s wall, 82 s CPU in the same
+session, 62 s at load 1-2); the same equilibria to 1e-14 m.
 """
 
 from __future__ import annotations

@@ -26,12 +26,19 @@ with CHOLMOD on its symmetric part (``system.SparseSolver``). Newton starts from
 prediction vdot_n+1 = vdot_n and converges when the weighted residual is below
 ``solver.tolerance`` times the forces' size or the next correction below it times the
 step's increment (``system.newton``; a trial is shortened only when it is not finite or
-turns an element past its limit). A step that does not converge in
+turns an element past its limit). Within a step the matrix is kept while its updates
+shrink the residual 100-fold, or while the last update's contraction predicts the
+tolerance within ``STALE_UPDATES`` more residuals (on the lattice a matrix costs 10.4 ms
+CPU, 4.7 of them the inertial tangent, a residual 2.2 ms). No matrix is kept across
+steps: a step depends on its start state alone, so that a resumed run repeats the
+uninterrupted one bit for bit. A step that does not converge in
 ``solver.iterations`` updates is redone as two half steps, down to dt / 2^``MAX_SPLIT``,
 and past that refused with a ``SimulationError`` naming the step, its time and what
 failed. Measured on the paper lattice (170 nodes, 336 rods, dt = 1/30 s, 10 s, on the
-shared 2-core machine): at rubber density 3.0 updates and 2.0 matrices a step, 3 of 300
-steps split, 17.6 s wall (16.2 s CPU); at 10 times that density 20.8 s (19.0 s CPU);
+shared 2-core machine): at rubber density 3.16 updates and 1.80 matrices a step (3.0 and
+2.03 with the matrix kept only on 100-fold shrinks), 3 of 300 steps split, 11.5 s CPU
+(12.5 s before, at load 1.1; 15-22 s wall at load 3); the first 60 steps, swinging down,
+take 3-5 matrices each, the settled ones 1; at 10 times that density 20.8 s (19.0 s CPU);
 at the scene's 100 times it collapses (40% axial strain at 0.27 s) and step 9 is refused
 when a ring rod's end turns pi/2. The defaults (8, 1e-8) suffice. Stiff, soft
 loaded structures need more updates a step: the first corrections of a predictor that
