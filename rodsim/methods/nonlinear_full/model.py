@@ -195,6 +195,7 @@ class NonlinearModel:
         self.rounding = 64.0 * np.finfo(float).eps * (
             float(np.abs(self.rest).max()) + float(np.ptp(self.rest, axis=0).max()))
         # Updates: rotations (rad) times the length compare with displacements (m).
+        self._kept_kinematics = None  # (position, rotation, Kinematics)
         self.update_weights = np.tile(np.array([1.0] * 3 + [self.length_scale] * 3),
                                       self.node_count)[self.free]
 
@@ -209,9 +210,20 @@ class NonlinearModel:
         nodes = self.props.edge_nodes
         return np.concatenate([nodal[nodes[:, 0]], nodal[nodes[:, 1]]], axis=1)
 
+    def _energy_kinematics(self, position: np.ndarray, rotation: np.ndarray):
+        """``kinematics`` (unchecked) of a configuration, the last one kept: a stored frame's
+        strain and gravity energies and the next step's work ask for the same one."""
+        kept = self._kept_kinematics
+        if (kept is not None and np.array_equal(kept[0], position)
+                and np.array_equal(kept[1], rotation)):
+            return kept[2]
+        kin = kinematics(self.props, position, rotation, check=False)
+        self._kept_kinematics = (position.copy(), rotation.copy(), kin)
+        return kin
+
     def strain_energy(self, position: np.ndarray, rotation: np.ndarray) -> float:
         """Elastic energy (J) of a configuration."""
-        kin = kinematics(self.props, position, rotation, check=False)
+        kin = self._energy_kinematics(position, rotation)
         return float(np.sum(strain_energy(self.props, kin)))
 
     def kinetic_energy(self, position: np.ndarray, velocity: np.ndarray) -> float:
@@ -225,7 +237,7 @@ class NonlinearModel:
     def gravity_energy(self, position: np.ndarray, rotation: np.ndarray,
                        factors: LoadFactors) -> float:
         """Gravity's potential (J) relative to the rest state."""
-        kin = kinematics(self.props, position, rotation, check=False)
+        kin = self._energy_kinematics(position, rotation)
         return self.loads.gravity_energy(factors, position - self.rest, kin)
 
 

@@ -136,7 +136,9 @@ class _StepLinearization(Linearization):
         config = blocks["config"].copy()
         config[:, :, 3:6] = config[:, :, 3:6] @ jacobian[nodes[:, 0]]
         config[:, :, 9:12] = config[:, :, 9:12] @ jacobian[nodes[:, 1]]
-        element = config + c_v * blocks["velocity"] + c_a * blocks["mass"]
+        element = config  # a copy: summed in place
+        element += c_v * blocks["velocity"]
+        element += c_a * blocks["mass"]
         node = None
         if blocks["follower"] is not None:
             node = np.zeros((model.node_count, 6, 6))
