@@ -39,9 +39,9 @@ its path reaches a limit point at load factor 0.0406-0.0422 (0.40 m/s^2, 0.18 m 
 197 s wall at load 3-3.5 (96 updates, 89 matrices; 112 and 106 before the first-increment
 and patience rules: 314 s quiet, 395 s at load 2-4; 0.42 s to form and 0.65-0.84 s to
 factorize each); cgal_dino (3,916 nodes, 11,742 rods) clamped by its feet, gravity
-along -z: at 9.8 m/s^2 a limit point at 0.0203-0.0219 in 78 s wall, 47 s CPU at load
-3-3.5 (123 updates, 113 matrices; before 219 and 204: 96 s wall, 82 s CPU in the same
-session, 62 s at load 1-2); the same equilibria to 1e-14 m.
+along -z: at 9.8 m/s^2 a limit point at 0.0203-0.0219 in 43 s wall, 36 s CPU at load
+2.5-2.8 (123 updates, 113 matrices; before the two rules 219 and 204: 79 s wall, 68 s CPU
+run right after it; 78 against 96 s at load 3-3.5); the same equilibria to 1e-14 m.
 """
 
 from __future__ import annotations

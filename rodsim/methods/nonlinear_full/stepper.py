@@ -36,14 +36,15 @@ uninterrupted one bit for bit. A step that does not converge in
 and past that refused with a ``SimulationError`` naming the step, its time and what
 failed. Measured on the paper lattice (170 nodes, 336 rods, dt = 1/30 s, 10 s, on the
 shared 2-core machine): at rubber density 3.16 updates and 1.80 matrices a step (3.0 and
-2.03 with the matrix kept only on 100-fold shrinks), 3 of 300 steps split, 11.5 s CPU
-(12.5 s before, at load 1.1; 15-22 s wall at load 3); the first 60 steps, swinging down,
-take 3-5 matrices each, the settled ones 1; at 10 times that density 20.8 s (19.0 s CPU);
-at the scene's 100 times it collapses (40% axial strain at 0.27 s) and step 9 is refused
-when a ring rod's end turns pi/2. The defaults (8, 1e-8) suffice. Stiff, soft
-loaded structures need more updates a step: the first corrections of a predictor that
-is off by ~h^2 times the change of the accelerations stretch the stiff rods (E A / l
-against bending E I / l^3), which the next corrections undo.
+2.03 with the matrix kept only on 100-fold shrinks), 3 of 300 steps split: 18.9 s wall
+against 20.5 s before, runs interleaved at load 2 (12.5 s before at load 1.1); the first
+60 steps, swinging down, take 3-5 matrices each, the settled ones 1; at 10 times that
+density 20.8 s (19.0 s CPU, before these changes); at the scene's 100 times it collapses
+(40% axial strain at 0.27 s) and step 9 is refused when a ring rod's end turns pi/2.
+The defaults (8, 1e-8) suffice. Stiff, soft loaded structures need more updates a step:
+the first corrections of a predictor that is off by ~h^2 times the change of the
+accelerations stretch the stiff rods (E A / l against bending E I / l^3), which the next
+corrections undo.
 
 Prescribed DOFs (constraints, moving supports) take the support's positions,
 rotations, velocities and accelerations at t_n+1; their inertial coupling to the free
