@@ -42,6 +42,9 @@ factorize each); cgal_dino (3,916 nodes, 11,742 rods) clamped by its feet, gravi
 along -z: at 9.8 m/s^2 a limit point at 0.0203-0.0219 in 43 s wall, 36 s CPU at load
 2.5-2.8 (123 updates, 113 matrices; before the two rules 219 and 204: 79 s wall, 68 s CPU
 run right after it; 78 against 96 s at load 3-3.5); the same equilibria to 1e-14 m.
+Recorded earlier for cgal_dino, gravity axis not noted: 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2
+fallen over by load factor 0.109 (2.6 m), an element end at pi/2, in 136-204 s (along -z,
+its up axis, the path stops at the limit point above instead).
 """
 
 from __future__ import annotations
@@ -230,7 +233,7 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     point = (model.rest.copy(), np.repeat(np.eye(3)[None], model.node_count, axis=0))
     previous, last_step = None, 0.0
     factor, step_size, first = 0.0, 1.0 / increments, 1.0 / increments
-    if time is None or not supports.moving:  # the loads alone move it: r(rest) ~ lambda
+    if not supports.moving:  # the loads alone move it: r(rest) is lambda r_1
         reach = _linear_reach(model, solver, full, symmetric)
         size = float(np.linalg.norm(np.ptp(model.rest, axis=0)))
         while reach * step_size > FIRST_REACH * size and 0.5 * step_size >= min_increment:
