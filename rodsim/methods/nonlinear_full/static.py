@@ -36,15 +36,16 @@ has no unique equilibrium; ``solve_static`` refuses it, naming a node of the par
 Measured (shared 2-core machine, 8 mm rubber meshes of 1.4 m under their own weight):
 blub_fish (10,786 nodes, 32,352 rods) at 0.098 m/s^2 in 61 s (13.6 mm sag); at 9.8 m/s^2
 its path reaches a limit point at load factor 0.0406-0.0422 (0.40 m/s^2, 0.18 m sag) in
-197 s wall at load 3-3.5 (96 updates, 89 matrices; 112 and 106 before the first-increment
-and patience rules: 314 s quiet, 395 s at load 2-4; 0.42 s to form and 0.65-0.84 s to
-factorize each); cgal_dino (3,916 nodes, 11,742 rods) clamped by its feet, gravity
-along -z: at 9.8 m/s^2 a limit point at 0.0203-0.0219 in 43 s wall, 36 s CPU at load
-2.5-2.8 (123 updates, 113 matrices; before the two rules 219 and 204: 79 s wall, 68 s CPU
-run right after it; 78 against 96 s at load 3-3.5); the same equilibria to 1e-14 m.
-Recorded earlier for cgal_dino, gravity axis not noted: 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2
-fallen over by load factor 0.109 (2.6 m), an element end at pi/2, in 136-204 s (along -z,
-its up axis, the path stops at the limit point above instead).
+162 s wall, 123 s CPU at load 1.9-2.7 (96 updates, 89 matrices, 0.42 s to form and
+0.65-0.84 s to factorize each; before the first-increment and patience rules 112 and 106:
+156 s wall, 132 s CPU run right after it; 314 s recorded earlier). cgal_dino (3,916
+nodes, 11,742 rods) clamped by its feet, gravity along -z: at 9.8 m/s^2 a limit point at
+0.0203-0.0219 in 43 s wall, 36 s CPU at load 2.5-2.8 (123 updates, 113 matrices; before
+the two rules 219 and 204: 79 s wall, 68 s CPU run right after it; 78 against 96 s at
+load 3-3.5); the same equilibria to 1e-14 m. Recorded earlier for cgal_dino, gravity
+axis not noted: 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2 fallen over by load factor 0.109
+(2.6 m), an element end at pi/2, in 136-204 s (along -z, its up axis, the path stops at
+the limit point above instead).
 """
 
 from __future__ import annotations
