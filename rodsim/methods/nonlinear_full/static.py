@@ -1,13 +1,17 @@
 """Static equilibrium of the geometrically exact model by load stepping with Newton.
 
 The loads (at their full values, or at the profiles' values at ``time``) are applied as
-lambda times their value, lambda from 0 to 1 in ``increments`` equal increments at first.
+lambda times their value, lambda from 0 to 1 in increments of 1 / ``increments`` at most.
+The first is halved until the linear solution under it moves no node by more than
+``FIRST_REACH`` of the structure's diagonal (one factorization of the rest tangent: soft
+structures, whose Newton from rest fails at larger increments after 10 to 30 updates).
 Each increment starts from the last equilibrium moved on by the secant of the last
 increment and is solved by Newton (``system.newton``) on the positions and, by
 multiplicative spatial increments R <- exp([dphi]) R, the rotations. An increment that
-does not converge is halved; one that converges easily lets the next grow back (up to
-the first size). A moving support, given with ``time``, is carried to its pose at that
-time along with the loads (Q^lambda, lambda d).
+does not converge is halved (one that could still be halved is given up after
+``PATIENCE`` updates unless Newton is converging by then); one that converges easily
+lets the next grow back (up to 1 / ``increments``). A moving support, given with
+``time``, is carried to its pose at that time along with the loads (Q^lambda, lambda d).
 
 Tangent: for conservative loads (no follower loads, no fixed-direction moments: gravity
 and world forces are) the second derivative of the potential energy in the exponential
@@ -32,9 +36,16 @@ has no unique equilibrium; ``solve_static`` refuses it, naming a node of the par
 Measured (shared 2-core machine, 8 mm rubber meshes of 1.4 m under their own weight):
 blub_fish (10,786 nodes, 32,352 rods) at 0.098 m/s^2 in 61 s (13.6 mm sag); at 9.8 m/s^2
 its path reaches a limit point at load factor 0.0406-0.0422 (0.40 m/s^2, 0.18 m sag) in
-314 s wall (106 matrices, 0.42 s to form and 0.65-0.84 s to factorize each); cgal_dino
-(3,916 nodes, 11,742 rods) at 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2 it has fallen over by
-load factor 0.109 (1.07 m/s^2, 2.6 m), where an element end reaches pi/2: 136-204 s.
+162 s wall, 123 s CPU at load 1.9-2.7 (96 updates, 89 matrices, 0.42 s to form and
+0.65-0.84 s to factorize each; before the first-increment and patience rules 112 and 106:
+156 s wall, 132 s CPU run right after it; 314 s recorded earlier). cgal_dino (3,916
+nodes, 11,742 rods) clamped by its feet, gravity along -z: at 9.8 m/s^2 a limit point at
+0.0203-0.0219 in 43 s wall, 36 s CPU at load 2.5-2.8 (123 updates, 113 matrices; before
+the two rules 219 and 204: 79 s wall, 68 s CPU run right after it; 78 against 96 s at
+load 3-3.5); the same equilibria to 1e-14 m. Recorded earlier for cgal_dino, gravity
+axis not noted: 0.1 m/s^2 in 23-33 s; at 9.8 m/s^2 fallen over by load factor 0.109
+(2.6 m), an element end at pi/2, in 136-204 s (along -z, its up axis, the path stops at
+the limit point above instead).
 """
 
 from __future__ import annotations
@@ -58,6 +69,17 @@ from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, ne
 from rodsim.rotations import exp_map, log_map
 from rodsim.scene.loads import LoadSet
 
+# The first increment is halved (from 1 / increments) until its linear solution moves no
+# node by more than this fraction of its bounding box's diagonal. Measured under gravity
+# (linear reach at full load: cgal_dino 22 m, diagonal 2.05 m; blub_fish 2.2 m, 1.79 m),
+# Newton from rest converged at 3.4% and 3.0% (load factors 0.0031, 0.025) and failed at
+# 6.8% and 6.1% (0.0063, 0.05) after 10 to 30 updates.
+FIRST_REACH = 0.05
+# Newton updates after which an increment that can still be halved is given up unless
+# converging (``system.PROGRESS``): the converged increments of
+# cgal_dino and blub_fish took 9-13 updates, and converge from their 10th.
+PATIENCE = 10
+
 
 @dataclass(frozen=True)
 class StaticPath:
@@ -73,6 +95,7 @@ class StaticPath:
             message says which), else None.
         message: what happened, one line.
         iterations: Newton updates in all.
+        matrices: tangent matrices factorized in all (Newton's and the stability checks').
     """
 
     steps: tuple[tuple[float, State], ...]
@@ -80,6 +103,7 @@ class StaticPath:
     limit_load_factor: float | None
     message: str
     iterations: int
+    matrices: int = 0
 
     @property
     def final(self) -> State | None:
@@ -107,6 +131,20 @@ class _StaticLinearization(Linearization):
             node = np.zeros((model.node_count, 6, 6))
             node[model.loads.follower_nodes] = blocks["follower"]
         return model.scatter.matrix(element, node)
+
+
+def _linear_reach(model: NonlinearModel, solver: SparseSolver, full, symmetric: bool
+                  ) -> float:
+    """The largest node displacement (m) of the linear solution at rest under the full
+    loads (one factorization of the rest tangent); 0 where it cannot be had."""
+    evaluation = model.evaluate(model.rest, np.repeat(np.eye(3)[None], model.node_count,
+                                                      axis=0), full)
+    linearization = _StaticLinearization(evaluation, symmetric)
+    solver.factorize(linearization.matrix(), symmetric=symmetric)
+    update = np.zeros(6 * model.node_count)
+    update[model.free] = solver.solve(-linearization.residual)
+    reach = float(np.linalg.norm(update.reshape(-1, 6)[:, :3], axis=1).max())
+    return reach if np.isfinite(reach) else 0.0
 
 
 def _interpolated(supports: Supports, target: Prescribed, factor: float) -> Prescribed:
@@ -146,8 +184,9 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     solver = SparseSolver(model.scatter)
     free = model.free
 
-    def solve(start, factor, origin):
-        """Newton at load factor ``factor`` from ``start``; ``origin``: the last equilibrium."""
+    def solve(start, factor, origin, patience=0):
+        """Newton at load factor ``factor`` from ``start`` (``system.newton``'s
+        ``patience``); ``origin``: the last equilibrium."""
         prescribed = _interpolated(supports, target, factor)
         factors = full.scaled(factor)
         start = supports.impose(prescribed, *start)
@@ -170,7 +209,7 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
         outcome = newton(evaluate, start, move=move, solver=solver, weights=model.weights,
                          update_weights=model.update_weights, increment=increment,
                          rounding=model.rounding,
-                         tolerance=tolerance, iterations=iterations)
+                         tolerance=tolerance, iterations=iterations, patience=patience)
         stable = None
         if outcome.converged and symmetric and solver.use_cholmod:
             # Newton's last factorization may be older than the equilibrium (or absent: the
@@ -195,6 +234,11 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     point = (model.rest.copy(), np.repeat(np.eye(3)[None], model.node_count, axis=0))
     previous, last_step = None, 0.0
     factor, step_size, first = 0.0, 1.0 / increments, 1.0 / increments
+    if not supports.moving:  # the loads alone move it: r(rest) is lambda r_1
+        reach = _linear_reach(model, solver, full, symmetric)
+        size = float(np.linalg.norm(np.ptp(model.rest, axis=0)))
+        while reach * step_size > FIRST_REACH * size and 0.5 * step_size >= min_increment:
+            step_size *= 0.5  # the halvings Newton would fail through otherwise
     steps: list[tuple[float, State]] = []
     total = 0
     limit, message = None, ""
@@ -202,8 +246,12 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
         trial = factor + step_size
         if trial > 1.0 - 1e-12:  # not a sliver of an increment left by rounding
             trial = 1.0
+        # An increment that can still be halved is given up after PATIENCE updates unless
+        # Newton is converging by then: halving it is cheaper than wandering on (the
+        # increments beyond the dino's limit point took all 30 updates to fail).
         outcome, stable = solve(secant(point, previous, (trial - factor) / last_step
-                                       if last_step else 0.0), trial, point)
+                                       if last_step else 0.0), trial, point,
+                                0 if 0.5 * step_size < min_increment else PATIENCE)
         total += outcome.iterations
         if outcome.converged and stable is False:
             low, high = factor, trial
@@ -245,4 +293,4 @@ def solve_static(graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
     if complete:
         message = f"equilibrium at full load in {len(steps)} increments, {total} updates"
     return StaticPath(steps=tuple(steps), complete=complete, limit_load_factor=limit,
-                      message=message, iterations=total)
+                      message=message, iterations=total, matrices=solver.factorizations)

@@ -26,17 +26,25 @@ with CHOLMOD on its symmetric part (``system.SparseSolver``). Newton starts from
 prediction vdot_n+1 = vdot_n and converges when the weighted residual is below
 ``solver.tolerance`` times the forces' size or the next correction below it times the
 step's increment (``system.newton``; a trial is shortened only when it is not finite or
-turns an element past its limit). A step that does not converge in
+turns an element past its limit). Within a step the matrix is kept while its updates
+shrink the residual 100-fold, or while the last update's contraction predicts the
+tolerance within ``STALE_UPDATES`` more residuals (on the lattice a matrix costs 10.4 ms
+CPU, 4.7 of them the inertial tangent, a residual 2.2 ms). No matrix is kept across
+steps: a step depends on its start state alone, so that a resumed run repeats the
+uninterrupted one bit for bit. A step that does not converge in
 ``solver.iterations`` updates is redone as two half steps, down to dt / 2^``MAX_SPLIT``,
 and past that refused with a ``SimulationError`` naming the step, its time and what
 failed. Measured on the paper lattice (170 nodes, 336 rods, dt = 1/30 s, 10 s, on the
-shared 2-core machine): at rubber density 3.0 updates and 2.0 matrices a step, 3 of 300
-steps split, 17.6 s wall (16.2 s CPU); at 10 times that density 20.8 s (19.0 s CPU);
-at the scene's 100 times it collapses (40% axial strain at 0.27 s) and step 9 is refused
-when a ring rod's end turns pi/2. The defaults (8, 1e-8) suffice. Stiff, soft
-loaded structures need more updates a step: the first corrections of a predictor that
-is off by ~h^2 times the change of the accelerations stretch the stiff rods (E A / l
-against bending E I / l^3), which the next corrections undo.
+shared 2-core machine): at rubber density 3.16 updates and 1.80 matrices a step (3.0 and
+2.03 with the matrix kept only on 100-fold shrinks), 3 of 300 steps split: 18.9 s wall
+against 20.5 s before, runs interleaved at load 2 (12.5 s before at load 1.1); the first
+60 steps, swinging down, take 3-5 matrices each, the settled ones 1; at 10 times that
+density 20.8 s (19.0 s CPU, before these changes); at the scene's 100 times it collapses
+(40% axial strain at 0.27 s) and step 9 is refused when a ring rod's end turns pi/2.
+The defaults (8, 1e-8) suffice. Stiff, soft loaded structures need more updates a step:
+the first corrections of a predictor that is off by ~h^2 times the change of the
+accelerations stretch the stiff rods (E A / l against bending E I / l^3), which the next
+corrections undo.
 
 Prescribed DOFs (constraints, moving supports) take the support's positions,
 rotations, velocities and accelerations at t_n+1; their inertial coupling to the free
@@ -68,6 +76,11 @@ from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, ne
 from rodsim.rotations import exp_map, left_jacobian, log_map
 from rodsim.scene.loads import LoadSet, Profile
 
+# Newton keeps a step's matrix while the updates it gives are predicted to reach the
+# tolerance in at most this many more residuals: a matrix costs about 6 residuals on the
+# lattice (13 against 2.3 ms), and at most 3 stale updates keep the step within
+# ``solver.iterations`` (no more split steps: measured 3 of 300 with 2, 3 or 4).
+STALE_UPDATES = 3
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
 
 
@@ -124,7 +137,9 @@ class _StepLinearization(Linearization):
         config = blocks["config"].copy()
         config[:, :, 3:6] = config[:, :, 3:6] @ jacobian[nodes[:, 0]]
         config[:, :, 9:12] = config[:, :, 9:12] @ jacobian[nodes[:, 1]]
-        element = config + c_v * blocks["velocity"] + c_a * blocks["mass"]
+        element = config  # a copy: summed in place
+        element += c_v * blocks["velocity"]
+        element += c_a * blocks["mass"]
         node = None
         if blocks["follower"] is not None:
             node = np.zeros((model.node_count, 6, 6))
@@ -167,6 +182,16 @@ class NonlinearFullStepper:
         self._mass_solver = SparseSolver(self.model.scatter)
         self.iteration_count = 0
         self.unconverged_steps = 0  # always 0: an unconverged step is refused
+        self.split_steps = 0
+
+    @property
+    def matrix_count(self) -> int:
+        """Newton matrices factorized by the steps so far (Newton statistics)."""
+        return self._linear.factorizations
+
+    def reset_statistics(self) -> None:
+        """Count matrices and split steps from here (``simulate`` after its warm-up)."""
+        self._linear.factorizations = 0
         self.split_steps = 0
 
     # -- state ----------------------------------------------------------------------------
@@ -260,7 +285,7 @@ class NonlinearFullStepper:
                          increment=lambda z: float(np.linalg.norm(model.update_weights * z)),
                          rounding=model.rounding,
                          tolerance=self.solver.tolerance, iterations=self.solver.iterations,
-                         damped=False)
+                         damped=False, stale_updates=STALE_UPDATES)
         self.iteration_count += outcome.iterations
         if not outcome.converged:
             return None, outcome.reason
