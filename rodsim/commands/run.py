@@ -287,7 +287,7 @@ def main(args) -> int:
                               steps_done=result.steps,
                               unconverged_steps=result.unconverged_steps,
                               iterations_per_step=result.iterations_per_step)
-        if hasattr(stepper, "matrix_count"):  # Newton statistics of this process's steps
+        if hasattr(stepper, "reset_statistics"):  # Newton statistics of this process's steps
             done = result.steps - (resume.checkpoint.step if resume else 0)
             writer.set_attributes(matrices_per_step=stepper.matrix_count / max(done, 1),
                                   split_steps=int(stepper.split_steps))
