@@ -51,7 +51,7 @@ from rodsim.config.structure import NodeSelector, Vector3, _read_selector
 # The names rodsim.methods.registry maps to steppers (a test keeps the two equal); the
 # first is the default.
 METHODS = ("modal_warping", "modal_warping_edges", "modal_warping_explicit", "linear_modal",
-           "linear_full", "modal_chain", "nonlinear_full")
+           "linear_full", "modal_chain", "nonlinear_full", "modal_exact")
 ANALYSES = ("dynamic", "static")
 STATIC_METHODS = ("nonlinear_full",)  # the methods with a static solve
 FIELDS = ("position", "rotation", "velocity")

@@ -3,7 +3,8 @@
 ``make_stepper(method, model)`` imports the method's module only when it is asked for, so
 a run loads the code (and the compiled kernels) of its own method only. A per-component
 basis (hair: every strand its own modes) steps in ``warping.components`` whatever its
-method. ``METHOD_NAMES`` is what the scenario reader accepts, the default first.
+method, but for ``WHOLE_GRAPH_METHODS`` (``modal_exact`` refuses it). ``METHOD_NAMES``
+is what the scenario reader accepts, the default first.
 
 Kernels: a stepper's ``kernels`` attribute names the code it steps with ("numpy",
 "numba", or "python": the chain's kernels interpreted, see ``chain.kernels``), which a
@@ -29,10 +30,13 @@ _STEPPERS = {
     "linear_full": ("rodsim.methods.linear_full", "FullStepper", {}),
     "modal_chain": ("rodsim.methods.chain.stepper", "ChainStepper", {}),
     "nonlinear_full": ("rodsim.methods.nonlinear_full.stepper", "stepper_for_model", {}),
+    "modal_exact": ("rodsim.methods.exact.stepper", "ExactStepper", {}),
 }
 # Methods that step every DOF and need no modes.
 FULL_METHODS = ("linear_full", "nonlinear_full")
 MODELESS_METHODS = ("nonlinear_full",)
+# Methods that take (or refuse) a per-component basis themselves.
+WHOLE_GRAPH_METHODS = ("nonlinear_full", "modal_exact")
 METHOD_NAMES = tuple(_STEPPERS)
 
 
@@ -41,7 +45,7 @@ def make_stepper(method: str, model, *, kernels: str | None = None, steps: int |
     (a ``rodsim.methods.base.Model``); ``kernels`` and ``steps`` as in the module
     docstring (None: the method chooses)."""
     per_component = getattr(model.basis, "node_component", None) is not None
-    if per_component and method not in MODELESS_METHODS:
+    if per_component and method not in WHOLE_GRAPH_METHODS:
         from rodsim.methods.warping.components import ComponentStepper
 
         return ComponentStepper(model, method=method)

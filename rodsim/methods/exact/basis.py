@@ -2,13 +2,15 @@
 
 Columns, in this order:
 
-- the modes file's vibration modes (rigid ones excluded: a free part's rigid motion is its
-  own coordinate, ``stitch``'s mean shift and rotation field), as fields: W = psi,
-  S_e = u_j - u_i - wbar_e x d_e (the chord strain left after the edge's mean rotation),
-  U = u;
-- the static shapes K^-1 f of the scenario's load patterns (and, with a moving support,
-  of its uniform accelerations), so that the linear static response of every load is in
-  the basis;
+- the modes file's vibration modes as fields: W = psi, S_e = u_j - u_i - wbar_e x d_e (the
+  chord strain left after the edge's mean rotation), U = u. A rigid mode has S = 0 and a
+  uniform W, so the map turns it exactly at any angle;
+- the rigid motions of every part that no node holds in position (``rigid_shapes``: three
+  translations, and three rotations about its centre of mass where no node holds its
+  rotation), whether or not the modes file kept them;
+- the static shapes K^-1 f of the scenario's load patterns, so that the linear static
+  response of every load is in the basis (a floating part: the self-equilibrated part of
+  f, inertia relief, see ``FreeSolver``);
 - dislocation correctors, one set of three per independent loop of the stitch (a closing
   edge of a spanning forest grown from the held nodes). Why: around a loop a linear
   space of fields closes only to first order; at large rotations the chords miss each
@@ -22,7 +24,7 @@ Columns, in this order:
 The columns are then re-diagonalized (a Ritz step): K_r = J0^T K J0 and M_r = J0^T M J0
 with J0 the map's Jacobian at rest, so that the coordinates are the Ritz modes, M_r = I
 and K_r = diag(eigenvalue). Columns the others already span (relative M-norm below
-``RITZ_DROP``) are dropped.
+``RITZ_DROP``) are dropped. ``build_basis`` does all of it for one run.
 """
 
 from __future__ import annotations
@@ -34,10 +36,11 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse as sp
 
+from rodsim.fem.assembly import assemble
 from rodsim.fem.elements import frame_element_matrices
 from rodsim.fem.sections import section_properties
 from rodsim.geometry.graph import RodGraph
-from rodsim.methods.exact.stitch import Fields, StitchMap, _factorized
+from rodsim.methods.exact.stitch import Fields, StitchMap, factorized
 
 RITZ_DROP = 1e-9  # relative M-norm of a column left after the others are removed
 
@@ -45,7 +48,7 @@ RITZ_DROP = 1e-9  # relative M-norm of a column left after the others are remove
 @dataclass(frozen=True, eq=False)
 class ReducedBasis:
     """The Ritz basis: ``fields`` (k columns), ``eigenvalue`` (k,) 1/s^2 of K_r (M_r = I),
-    and how many columns came from each source: ``counts`` {"modes", "static",
+    and how many columns came from each source: ``counts`` {"modes", "rigid", "static",
     "correctors"} before the Ritz step."""
 
     fields: Fields
@@ -104,17 +107,37 @@ def element_stiffness(graph: RodGraph, edges: np.ndarray) -> np.ndarray:
 
 
 class FreeSolver:
-    """Solves K_ff z = f on the free DOFs (CHOLMOD or SuperLU), for (6N,) or (6N, r)."""
+    """Solves K_ff z = f on the free DOFs (CHOLMOD or SuperLU), for (6N,) or (6N, r).
 
-    def __init__(self, stiffness: sp.spmatrix, free: np.ndarray) -> None:
+    With ``rigid`` (6N, r) node fields of the motions K leaves free (floating parts), it
+    solves (K + sigma M) z = P f instead, P f the load less its M-projection on the rigid
+    motions (inertia relief), and returns z less its rigid part: the elastic response to
+    the self-equilibrated load, off by sigma / lambda_1 (``shift``: sigma, 1/s^2)."""
+
+    def __init__(self, stiffness: sp.spmatrix, free: np.ndarray, *, mass=None,
+                 rigid: np.ndarray | None = None, shift: float = 0.0) -> None:
         self.free = free
         self.size = free.size
         matrix = sp.csc_matrix(stiffness)[free][:, free]
-        self._solve = _factorized(sp.csc_matrix(0.5 * (matrix + matrix.T)))
+        self._rigid = None
+        if rigid is not None and rigid.shape[1]:
+            mass_ff = sp.csr_matrix(mass)[free][:, free]
+            matrix = matrix + shift * mass_ff
+            r = rigid[free]
+            m_r = mass_ff @ r
+            self._rigid = (r, m_r, np.linalg.inv(r.T @ m_r))
+        self._solve = factorized(sp.csc_matrix(0.5 * (matrix + matrix.T)))
 
     def __call__(self, load: np.ndarray) -> np.ndarray:
         out = np.zeros(load.shape)
-        out[self.free] = self._solve(load[self.free])
+        rhs = load[self.free]
+        if self._rigid is not None:
+            r, m_r, inverse = self._rigid
+            rhs = rhs - m_r @ (inverse @ (r.T @ rhs))
+            z = self._solve(rhs)
+            out[self.free] = z - r @ (inverse @ (m_r.T @ z))
+        else:
+            out[self.free] = self._solve(rhs)
         return out
 
 
@@ -166,3 +189,84 @@ def ritz(graph: RodGraph, fields: Fields, stiffness: sp.spmatrix, mass: sp.spmat
     turned = Fields(*(np.ascontiguousarray(getattr(fields, name) @ transform)
                       for name in ("rotation", "strain", "displacement")))
     return turned, eigenvalue
+
+
+def node_masses(graph: RodGraph) -> np.ndarray:
+    """(N,) kg: half of every rod's mass at each of its nodes (the floating parts' weights)."""
+    line_density = graph.material.density * section_properties(graph.section).area
+    mass = np.zeros(graph.node_count)
+    np.add.at(mass, graph.edge_nodes.ravel(),
+              np.repeat(0.5 * line_density * graph.edge_length, 2))
+    return mass
+
+
+def rigid_shapes(graph: RodGraph, fixed: np.ndarray, node_mass: np.ndarray) -> np.ndarray:
+    """(N, 6, r) linear rigid motions of the parts that no node holds in position: three
+    translations each, and three rotations about the part's centre of mass where no node of
+    it holds its rotation either (``fixed`` (N, 6) bool)."""
+    from scipy.sparse import csgraph
+
+    edges = graph.edge_nodes
+    n = graph.node_count
+    adjacency = sp.coo_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])),
+                              shape=(n, n))
+    _, label = csgraph.connected_components(adjacency, directed=False)
+    columns = []
+    for part in np.unique(label):
+        members = np.flatnonzero(label == part)
+        if fixed[members, :3].any():
+            continue
+        centre = node_mass[members] @ graph.node_position[members] / node_mass[members].sum()
+        arm = graph.node_position[members] - centre
+        for axis in range(3):
+            shape = np.zeros((n, 6))
+            shape[members, axis] = 1.0
+            columns.append(shape)
+        if not fixed[members, 3:].any():
+            for axis in range(3):
+                shape = np.zeros((n, 6))
+                shape[members, :3] = np.cross(np.eye(3)[axis], arm)
+                shape[members, 3 + axis] = 1.0
+                columns.append(shape)
+    return np.stack(columns, axis=-1) if columns else np.zeros((n, 6, 0))
+
+
+def build_basis(graph: RodGraph, modes: np.ndarray, eigenvalue: np.ndarray, loads,
+                fixed: np.ndarray) -> tuple[ReducedBasis, StitchMap]:
+    """The basis of the module docstring and its map for one run.
+
+    Args:
+        graph: the rod graph.
+        modes: (N, 6, m) the modes file's shapes (``ModalBasis.shape`` moved).
+        eigenvalue: (m,) their eigenvalues, 1/s^2 (the inertia-relief shift's scale).
+        loads: the scenario's ``LoadSet``: one static shape per pattern (at rest the node
+            frame is the world's, so "node" loads take their values as given).
+        fixed: (N, 6) bool fixed DOFs.
+    """
+    stiffness, mass = assemble(graph)
+    fixed = np.asarray(fixed, dtype=bool)
+    anchored = fixed[:, :3].all(axis=1)
+    weight = node_masses(graph)
+    rigid = rigid_shapes(graph, fixed, weight)
+    free = np.flatnonzero(~fixed.ravel())
+    elastic = eigenvalue[eigenvalue > 1e-6 * max(float(eigenvalue.max(initial=0.0)), 1.0)]
+    shift = 1e-8 * float(elastic[0]) if elastic.size else 1e-8
+    solve = FreeSolver(stiffness, free, mass=mass,
+                       rigid=rigid.reshape(6 * graph.node_count, -1), shift=shift)
+    parts = [node_fields(graph, modes), node_fields(graph, rigid)]
+    shapes = []
+    for pattern in loads.patterns:
+        load = np.zeros((graph.node_count, 6))
+        np.add.at(load, pattern.nodes, pattern.values)
+        shapes.append(solve(load.reshape(-1)))
+    if shapes:
+        parts.append(node_fields(graph, np.stack(shapes, axis=-1).reshape(
+            graph.node_count, 6, -1)))
+    closing = closing_edges(graph, anchored)
+    if closing.size:
+        parts.append(correctors(graph, solve, closing))
+    counts = {"modes": modes.shape[-1], "rigid": rigid.shape[-1], "static": len(shapes),
+              "correctors": 3 * closing.size}
+    fields, values = ritz(graph, concatenate(parts), stiffness, mass, anchored, weight)
+    stitch = StitchMap(graph.node_position, graph.edge_nodes, anchored, fields, weight)
+    return ReducedBasis(fields=fields, eigenvalue=values, counts=counts), stitch

@@ -39,8 +39,13 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from rodsim.rotations import SERIES_ANGLE, apply_left_jacobian, exp_map, rotate, \
-    rotation_coefficients
+from rodsim.rotations import (
+    SERIES_ANGLE,
+    apply_left_jacobian,
+    exp_map,
+    rotate,
+    rotation_coefficients,
+)
 
 # Taylor coefficients of b'(t)/t = sum (-1)^k 2k / (2k+2)! t^(2k-2) and
 # c'(t)/t = sum (-1)^k 2k / (2k+3)! t^(2k-2), k = 1..8 (t < 0.5: the next term < 1e-20).
@@ -138,7 +143,7 @@ class StitchMap:
         self._held_rhs = (incidence.T.tocsr()[self.free] @ incidence[:, held]
                           @ self.rest[held])
         reduced = laplacian[self.free][:, self.free].tocsc()
-        self._solve = _factorized(reduced) if self.free.size else None
+        self._solve = factorized(reduced) if self.free.size else None
         self._edge_w = 0.5 * (fields.rotation[self.edges[:, 0]]
                               + fields.rotation[self.edges[:, 1]])  # (E, 3, k)
 
@@ -253,7 +258,7 @@ def _rotate_columns(w: np.ndarray, columns: np.ndarray) -> np.ndarray:
     return exp_map(w) @ columns
 
 
-def _factorized(matrix: sp.csc_matrix):
+def factorized(matrix: sp.csc_matrix):
     """A solve with the SPD ``matrix`` for (n,) or (n, r) right-hand sides: CHOLMOD where
     installed, SuperLU otherwise."""
     from rodsim.modal.eigen import cholmod_available

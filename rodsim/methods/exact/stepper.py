@@ -1,0 +1,342 @@
+"""``modal_exact``: reduced dynamics on the rotation-strain map with the full model's forces.
+
+Coordinates q (k,) (sqrt(kg) m: the Ritz modes of ``basis``, M_r = I at rest) give node
+positions and rotations through ``stitch.StitchMap``, X(q). The equations of motion are
+Kane's (d'Alembert's projected on the map), exact for a holonomic map:
+
+    J(q)^T r(X(q), J q', J q'' + J' q') = 0,        J = dX/dq (N, 6, k),
+
+r (N, 6) the residual of ``nonlinear_full``'s model: its exact corotational elastic
+forces, gravity on the deformed elements, nodal and follower loads, the exact inertial
+forces of the elements (mass, rotary inertia, gyroscopic terms) and its frame-indifferent
+Rayleigh damping. So the reduced system is the full one restricted to the map: energy
+consistent (no energy enters that the full model's forces would not give), with a rigid
+motion of a free part exact at any angle (a uniform rotation field, ``stitch``).
+
+Time: generalized-alpha (Chung and Hulbert 1993) in q, the scenario's
+``solver.spectral_radius`` rho, the equations held at t_n+1 with the true accelerations
+(the form ``nonlinear_full`` uses):
+
+    q_n+1 = q_n + h q'_n + h^2 (1/2 - beta) a_n + h^2 beta a_n+1,
+    q'_n+1 = q'_n + h (1 - gamma) a_n + h gamma a_n+1,
+    (1 - alpha_m) a_n+1 + alpha_m a_n = (1 - alpha_f) q''_n+1 + alpha_f q''_n.
+
+Newton on q_n+1 (k unknowns, a dense k x k solve): the matrix is J^T (K_t + c_v C + c_a M)
+J from the full model's element blocks, plus the change of J^T at fixed forces (one-sided
+differences of the transpose along the k coordinates: the reduction's reaction forces,
+large under loads, make it matter: without it Newton converges only linearly); the change
+of J in the velocity terms is left out. A trial that turns an element past the full
+model's rotation limit or is not finite is halved (at most ``LINE_SEARCH`` times). A step
+that does not converge in ``solver.iterations`` updates is split in halves down to dt /
+2^``MAX_SPLIT``, then refused with a ``SimulationError`` naming the step.
+
+Refused before the start (``InputError``, naming the key): moving supports (``support``:
+the inertial terms of a moving frame are not in yet), a per-component modes file
+(``modes``), partial position fixes (``constraints``: a node with one or two position
+DOFs fixed: the stitch holds a node's position whole or not at all).
+
+State (``rodsim.methods.base.State``): ``q``, ``q_dot`` the reduced coordinates and rates,
+``q_ddot`` the algorithmic acceleration a, ``force`` the true acceleration q''; ``work``:
+gravity's exactly, the other loads by the trapezoidal rule.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from rodsim.errors import InputError, SimulationError
+from rodsim.methods.base import Model, State
+from rodsim.methods.exact.basis import build_basis
+from rodsim.methods.exact.stitch import LocalPose
+from rodsim.methods.nonlinear_full.element import RotationLimitError
+from rodsim.methods.nonlinear_full.model import NonlinearModel
+from rodsim.methods.nonlinear_full.stepper import GeneralizedAlpha, WorldForcing
+from rodsim.rotations import log_map
+
+METHOD = "modal_exact"
+MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
+LINE_SEARCH = 6  # halvings of a Newton update that fails to evaluate
+DIFFERENCE = 1e-6  # the transpose's differences, in units of the structure's size
+DEBUG = False
+NEWTON_FACTOR = 2  # updates a step: this times solver.iterations (the rate is linear)
+
+
+def refuse(model: Model) -> None:
+    """Raise ``InputError`` (naming the key) for what ``modal_exact`` cannot take yet."""
+    if model.graph is None or model.loads is None:
+        raise ValueError(f"{METHOD} needs the model's graph and loads")
+    if model.basis is None:
+        raise InputError(f"method {METHOD} needs the graph's modes: give --modes MODES.h5")
+    if getattr(model.basis, "node_component", None) is not None:
+        raise InputError(f"modes: method {METHOD} needs one modes file for the whole graph, "
+                         "not per-component modes; recompute them without components")
+    if model.forcing.motion is not None:
+        raise InputError(f"support: method {METHOD} does not take moving supports yet; "
+                         "use nonlinear_full or modal_warping")
+    position_fixed = np.asarray(model.basis.fixed_dof, dtype=bool)[:, :3].sum(axis=1)
+    partial = np.flatnonzero((position_fixed > 0) & (position_fixed < 3))
+    if partial.size:
+        raise InputError(f"constraints: method {METHOD} holds a node's position whole or "
+                         f"not at all; node {int(partial[0])} has {int(position_fixed[partial[0]])}"
+                         " of 3 position DOFs fixed (fix all or none, or use nonlinear_full)")
+
+
+class ExactStepper:
+    """The ``modal_exact`` stepper for ``rodsim.simulate.simulate`` (module docstring).
+
+    Attributes beyond the protocol: ``basis`` (``basis.ReducedBasis``), ``map``
+    (``stitch.StitchMap``), ``full`` (the ``NonlinearModel`` whose forces it uses),
+    ``mode_count`` (k), ``split_steps``."""
+
+    method = METHOD
+    kernels = "numpy"
+    keep = False
+    broyden = True  # rank-one updates of the Newton matrix within a step
+    geometric = True  # the change of J^T in the Newton matrix (module docstring)
+
+    def __init__(self, model: Model) -> None:
+        refuse(model)
+        graph = model.graph
+        fixed = np.asarray(model.basis.fixed_dof, dtype=bool)
+        self.full = NonlinearModel(graph, loads=model.loads, fixed_dof=fixed,
+                                   damping=model.damping)
+        modes = np.ascontiguousarray(np.moveaxis(model.basis.shape, 0, -1))
+        self.basis, self.map = build_basis(graph, modes, model.basis.eigenvalue,
+                                           model.loads, fixed)
+        self.mode_count = self.basis.fields.count
+        self.dt = float(model.dt)
+        self.solver = model.solver
+        self.scheme = GeneralizedAlpha.from_spectral_radius(self.solver.spectral_radius)
+        self.rest = self.full.rest
+        self.mass = model.mass
+        loads = model.loads
+        self.forcing = WorldForcing(motion=None, gravity=loads.gravity,
+                                    gravity_profile=loads.gravity_profile,
+                                    gravity_load=loads.gravity_load)
+        self.total_mass = float(np.sum(self.full.props.line_density
+                                       * self.full.props.rest_length))
+        size = float(np.linalg.norm(np.ptp(self.rest, axis=0)))
+        self.size = size
+        self.q_scale = size * np.sqrt(self.total_mass)  # q of a displacement of ~ size
+        self.iteration_count = 0
+        self.unconverged_steps = 0  # always 0: an unconverged step is refused
+        self.split_steps = 0
+        self._poses: dict[bytes, LocalPose] = {}
+
+    # -- the map and the reduced residual ---------------------------------------------------
+    def pose(self, q: np.ndarray) -> LocalPose:
+        key = q.tobytes()
+        pose = self._poses.get(key)
+        if pose is None:
+            if len(self._poses) > 8:
+                self._poses.clear()
+            pose = self._poses[key] = self.map.pose(np.array(q, dtype=np.float64))
+        return pose
+
+    def _evaluate(self, factors, q, v, vdot):
+        """(pose, the full model's evaluation, J^T r (k,)) at coordinates, rates and
+        accelerations (k,)."""
+        pose = self.pose(q)
+        velocity = self.map.apply(pose, v)
+        acceleration = self.map.apply(pose, vdot) + self.map.curvature(pose, v)
+        evaluation = self.full.evaluate(pose.position, pose.rotation, factors,
+                                        velocity=velocity, acceleration=acceleration)
+        return pose, evaluation, self.map.transpose(pose, evaluation.residual)
+
+    def _matrix(self, pose: LocalPose, evaluation, c_v: float, c_a: float, *,
+                geometric: bool = True) -> np.ndarray:
+        """(k, k) the Newton matrix of the module docstring (c_a M alone with c_v = 0 and
+        ``geometric`` False and no configuration part: pass c_v = None)."""
+        jac = self.map.jacobian(pose)
+        edges = self.full.props.edge_nodes
+        je = np.concatenate([jac[edges[:, 0]], jac[edges[:, 1]]], axis=1)  # (E, 12, k)
+        blocks = evaluation.blocks
+        if c_v is None:
+            element = c_a * blocks["mass"]
+        else:
+            element = blocks["config"] + c_v * blocks["velocity"] + c_a * blocks["mass"]
+        matrix = np.einsum("eak,eal->kl", je, element @ je)
+        if c_v is not None and blocks["follower"] is not None:
+            jn = jac[self.full.loads.follower_nodes]
+            matrix += np.einsum("nak,nal->kl", jn, blocks["follower"] @ jn)
+        if geometric:
+            residual = evaluation.residual
+            base = self.map.transpose(pose, residual)
+            step = DIFFERENCE * self.q_scale
+            for column in range(pose.q.size):
+                moved = pose.q.copy()
+                moved[column] += step
+                matrix[:, column] += (self.map.transpose(self.map.pose(moved), residual)
+                                      - base) / step
+        return matrix
+
+    # -- state --------------------------------------------------------------------------------
+    def initial_state(self, velocity: np.ndarray) -> State:
+        """The rest state with the M-weighted fit of node velocities (N, 6) (m/s, rad/s;
+        fixed DOFs ignored) and the consistent accelerations (linear in them: the slope is
+        J^T M J)."""
+        k = self.mode_count
+        q = np.zeros(k)
+        pose = self.pose(q)
+        flat = self.map.jacobian(pose).reshape(-1, k)
+        given = np.where(self.full.fixed, 0.0, np.asarray(velocity, dtype=np.float64))
+        q_dot = flat.T @ (self.mass @ given.reshape(-1))  # M_r = I at rest
+        factors = self.full.loads.factors(0.0)
+        _, evaluation, residual = self._evaluate(factors, q, q_dot, np.zeros(k))
+        mass = self._matrix(pose, evaluation, None, 1.0, geometric=False)
+        acceleration = np.linalg.solve(mass, -residual)
+        return State(time=0.0, q=q, q_dot=q_dot, q_ddot=acceleration.copy(),
+                     force=acceleration.copy(), work=0.0)
+
+    def step(self, state: State) -> State:
+        """The state one step (dt) later; ``SimulationError`` if it cannot be solved."""
+        number = int(round(state.time / self.dt)) + 1
+        return self._advance(state, state.time + self.dt, 0, number)
+
+    def _advance(self, state: State, end: float, depth: int, number: int) -> State:
+        result, reason = self._attempt(state, end - state.time)
+        if result is not None:
+            return result
+        if depth == MAX_SPLIT:
+            raise SimulationError(
+                f"{METHOD}: step {number} (t = {(number - 1) * self.dt:.6g} s to "
+                f"{number * self.dt:.6g} s) did not converge: {reason} (sub-step from "
+                f"t = {state.time:.6g} s of dt / {2 ** depth}); lower dt or the loads, or "
+                "use nonlinear_full")
+        self.split_steps += 1
+        middle = self._advance(state, state.time + 0.5 * (end - state.time), depth + 1,
+                               number)
+        return self._advance(middle, end, depth + 1, number)
+
+    def _attempt(self, state: State, h: float) -> tuple[State | None, str]:
+        s = self.scheme
+        am, af, beta, gamma = s.alpha_m, s.alpha_f, s.beta, s.gamma
+        q0, v0, a0, vdot0 = state.q, state.q_dot, state.q_ddot, state.force
+        t1 = state.time + h
+        factors = self.full.loads.factors(t1)
+        base = q0 + h * v0 + h * h * (0.5 - beta) * a0
+        c_v, c_a = gamma / (beta * h), (1.0 - am) / ((1.0 - af) * beta * h * h)
+
+        def kinematics(q1):
+            a1 = (q1 - base) / (beta * h * h)
+            v1 = v0 + h * ((1.0 - gamma) * a0 + gamma * a1)
+            vdot1 = ((1.0 - am) * a1 + am * a0 - af * vdot0) / (1.0 - af)
+            return v1, a1, vdot1
+
+        def evaluate(q1):
+            v1, _, vdot1 = kinematics(q1)
+            return self._evaluate(factors, q1, v1, vdot1)
+
+        q1 = base + h * h * beta * (vdot0 - am * a0) / (1.0 - am)  # q''_n+1 = q''_n
+        try:
+            current = evaluate(q1)
+        except RotationLimitError as error:
+            return None, str(error)
+        floor = 1e-13 * self.q_scale  # an update this small is rounding
+        iterations = NEWTON_FACTOR * self.solver.iterations
+        reason = f"no convergence in {iterations} updates"
+        matrix = None
+        for _ in range(iterations):
+            self.iteration_count += 1
+            pose, evaluation, residual = current
+            if matrix is None:
+                matrix = self._matrix(pose, evaluation, c_v, c_a, geometric=self.geometric)
+            update = -np.linalg.solve(matrix, residual)
+            size = float(np.linalg.norm(update))
+            if DEBUG:
+                print("  it", size, float(np.linalg.norm(q1 - q0)),
+                      float(np.linalg.norm(residual)))
+            if not np.isfinite(size):
+                return None, "the Newton update is not finite"
+            if size <= self.solver.tolerance * float(np.linalg.norm(q1 - q0)) + floor:
+                q1 = q1 + update
+                v1, a1, vdot1 = kinematics(q1)
+                work = state.work + self._work(state, q1, factors)
+                return State(time=t1, q=q1, q_dot=v1, q_ddot=a1, force=vdot1,
+                             work=work), ""
+            fraction, trial = 1.0, None
+            for _ in range(LINE_SEARCH + 1):
+                try:
+                    trial = evaluate(q1 + fraction * update)
+                    if np.all(np.isfinite(trial[2])):
+                        break
+                except RotationLimitError as error:
+                    reason = str(error)
+                trial, fraction = None, 0.5 * fraction
+            if trial is None:
+                return None, f"a shortened Newton update still fails ({reason})"
+            taken = fraction * update
+            q1 = q1 + taken
+            if self.broyden:  # the matrix learns what it left out (module docstring)
+                change = trial[2] - residual - matrix @ taken
+                matrix = matrix + np.outer(change, taken) / float(taken @ taken)
+            elif not self.keep:
+                matrix = None
+            current = trial
+        return None, reason
+
+    def _work(self, state: State, q1: np.ndarray, factors) -> float:
+        """The loads' work over a step: gravity's exactly, the others trapezoidal."""
+        full = self.full
+        pose0, pose1 = self.pose(state.q), self.pose(q1)
+        start = full.loads.factors(state.time)
+        work = (full.gravity_energy(pose0.position, pose0.rotation, start)
+                - full.gravity_energy(pose1.position, pose1.rotation, factors))
+        load0, _ = full.loads.nodal(start, pose0.rotation, tangent=False)
+        load1, _ = full.loads.nodal(factors, pose1.rotation, tangent=False)
+        increment = np.concatenate([pose1.position - pose0.position,
+                                    log_map(pose1.rotation @ np.swapaxes(pose0.rotation,
+                                                                         1, 2))], axis=1)
+        mean = np.where(full.fixed, 0.0, 0.5 * (load0 + load1))
+        return work + float(np.sum(mean * increment))
+
+    # -- what a state looks like --------------------------------------------------------------
+    def positions(self, state: State) -> np.ndarray:
+        """(N, 3) node positions, m."""
+        return self.pose(state.q).position
+
+    def rotations(self, state: State) -> np.ndarray:
+        """(N, 3) rotation vectors of the node frames (W q, continuous in time), rad."""
+        return self.pose(state.q).w.copy()
+
+    def node_velocities(self, state: State) -> np.ndarray:
+        """(N, 6) node velocities and spatial angular velocities (m/s, rad/s)."""
+        return self.map.apply(self.pose(state.q), state.q_dot)
+
+    def velocities(self, state: State) -> np.ndarray:
+        """(N, 3) node velocities, m/s."""
+        return self.node_velocities(state)[:, :3]
+
+    def positions_and_velocities(self, state: State, *, with_velocity: bool):
+        return self.positions(state), (self.velocities(state) if with_velocity else None)
+
+    def kinetic_energy(self, state: State) -> float:
+        return self.full.kinetic_energy(self.positions(state), self.node_velocities(state))
+
+    def strain_energy(self, state: State) -> float:
+        pose = self.pose(state.q)
+        return self.full.strain_energy(pose.position, pose.rotation)
+
+    def gravity_energy(self, state: State) -> float:
+        """Gravity's exact potential (J) relative to the rest state, at the state's time."""
+        pose = self.pose(state.q)
+        return self.full.gravity_energy(pose.position, pose.rotation,
+                                        self.full.loads.factors(state.time))
+
+    def energy_scale(self, duration: float) -> Callable[[float], float]:
+        """E(t) (J): the largest loads (forces F, moments C, weight m |g|) over twice the
+        structure's size plus what they give a free part, (F t)^2 / (2 m), and the
+        moments over two turns (``nonlinear_full``'s bound without supports) plus the
+        initial kinetic energy's scale, which the loop adds."""
+        loads = self.full.loads
+        weight = self.total_mass * float(np.linalg.norm(loads.gravity))
+        values = np.concatenate([loads.world_values.reshape(-1, 6),
+                                 loads.follower_values.reshape(-1, 6)])
+        force = weight + float(np.sum(np.linalg.norm(values[:, :3], axis=1)))
+        moment = float(np.sum(np.linalg.norm(values[:, 3:], axis=1)))
+        size, mass = self.size, self.total_mass
+        return lambda t: (force * 2.0 * size + (force * t) ** 2 / (2.0 * mass)
+                          + moment * 4.0 * np.pi)
+
