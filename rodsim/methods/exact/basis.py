@@ -23,8 +23,11 @@ Columns, in this order:
 
 The columns are then re-diagonalized (a Ritz step): K_r = J0^T K J0 and M_r = J0^T M J0
 with J0 the map's Jacobian at rest, so that the coordinates are the Ritz modes, M_r = I
-and K_r = diag(eigenvalue). Columns the others already span (relative M-norm below
-``RITZ_DROP``) are dropped. ``build_basis`` does all of it for one run.
+and K_r = diag(eigenvalue). Columns the others already span (relative squared norm
+below ``RITZ_DROP``: the paper rod's weight lies in its 8 modes' span to 3e-5) are
+dropped, and so are combinations that move (almost) nothing at rest but strain the chords
+around a loop (``MOTION_SHARE``, see ``ritz``). ``build_basis`` does all of it for one
+run.
 """
 
 from __future__ import annotations
@@ -42,7 +45,8 @@ from rodsim.fem.sections import section_properties
 from rodsim.geometry.graph import RodGraph
 from rodsim.methods.exact.stitch import Fields, StitchMap, factorized
 
-RITZ_DROP = 1e-9  # relative M-norm of a column left after the others are removed
+RITZ_DROP = 1e-9  # relative squared norm (N) of a column left after the others are removed
+MOTION_SHARE = 1e-8  # the least share of motion (M_r) in a column's norm N (``ritz``)
 
 
 @dataclass(frozen=True, eq=False)
@@ -178,11 +182,21 @@ def ritz(graph: RodGraph, fields: Fields, stiffness: sp.spmatrix, mass: sp.spmat
     m_r = flat.T @ (mass @ flat)
     k_r = flat.T @ (stiffness @ flat)
     m_r, k_r = 0.5 * (m_r + m_r.T), 0.5 * (k_r + k_r.T)
-    # Drop columns the others span: an M-orthonormal basis of the span first.
-    scale = 1.0 / np.sqrt(np.maximum(np.diag(m_r), 1e-300))
-    values, vectors = np.linalg.eigh(scale[:, None] * m_r * scale[None, :])
-    keep = values > RITZ_DROP * values.max()
-    transform = scale[:, None] * vectors[:, keep] / np.sqrt(values[keep])
+    # A combination of columns can move nothing at rest yet carry chord strain around a
+    # loop (a corrector less the modes that span its motion): J0 does not see it, so M_r
+    # would scale it up without bound, and at finite rotation that strain opens the
+    # loop. Measure columns by motion and strain together, N = M_r + S^T m_e S (edge
+    # masses m_e, kg), and drop what has (almost) no motion for its strain.
+    edge_mass = (graph.material.density * section_properties(graph.section).area
+                 * graph.edge_length)
+    n_r = m_r + np.einsum("eik,e,eil->kl", fields.strain, edge_mass, fields.strain)
+    scale = 1.0 / np.sqrt(np.maximum(np.diag(n_r), 1e-300))
+    values, vectors = np.linalg.eigh(scale[:, None] * n_r * scale[None, :])
+    keep = values > RITZ_DROP * values.max()  # columns the others span
+    span = scale[:, None] * vectors[:, keep] / np.sqrt(values[keep])  # N-orthonormal
+    motion, inside = np.linalg.eigh(span.T @ m_r @ span)  # in (0, 1]: motion's share
+    moving = motion > MOTION_SHARE
+    transform = span @ inside[:, moving] / np.sqrt(motion[moving])
     k_o = transform.T @ k_r @ transform
     eigenvalue, rotation = scipy.linalg.eigh(0.5 * (k_o + k_o.T))
     transform = transform @ rotation

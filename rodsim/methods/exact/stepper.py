@@ -11,7 +11,8 @@ forces, gravity on the deformed elements, nodal and follower loads, the exact in
 forces of the elements (mass, rotary inertia, gyroscopic terms) and its frame-indifferent
 Rayleigh damping. So the reduced system is the full one restricted to the map: energy
 consistent (no energy enters that the full model's forces would not give), with a rigid
-motion of a free part exact at any angle (a uniform rotation field, ``stitch``).
+motion of a free part exact (a uniform rotation field, ``stitch``; below a whole turn,
+see below).
 
 Time: generalized-alpha (Chung and Hulbert 1993) in q, the scenario's
 ``solver.spectral_radius`` rho, the equations held at t_n+1 with the true accelerations
@@ -29,6 +30,11 @@ of J in the velocity terms is left out. A trial that turns an element past the f
 model's rotation limit or is not finite is halved (at most ``LINE_SEARCH`` times). A step
 that does not converge in ``solver.iterations`` updates is split in halves down to dt /
 2^``MAX_SPLIT``, then refused with a ``SimulationError`` naming the step.
+
+Node rotations are the rotation vectors w = W q: exact at any angle below a whole turn,
+but J_l(w) is singular at |w| = 2 pi, so a run whose node turns past ``TURN_LIMIT``
+(a free part's whole turn, a twist of one turn) stops with a ``SimulationError`` saying
+so (a body frame per part would lift this; not done yet).
 
 Refused before the start (``InputError``, naming the key): moving supports (``support``:
 the inertial terms of a moving frame are not in yet), a per-component modes file
@@ -57,6 +63,7 @@ from rodsim.rotations import log_map
 
 METHOD = "modal_exact"
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
+TURN_LIMIT = 1.9 * np.pi  # rad: J_l(w) is singular at |w| = 2 pi (module docstring)
 LINE_SEARCH = 6  # halvings of a Newton update that fails to evaluate
 DIFFERENCE = 1e-6  # the transpose's differences, in units of the structure's size
 DEBUG = False
@@ -193,7 +200,16 @@ class ExactStepper:
     def step(self, state: State) -> State:
         """The state one step (dt) later; ``SimulationError`` if it cannot be solved."""
         number = int(round(state.time / self.dt)) + 1
-        return self._advance(state, state.time + self.dt, 0, number)
+        result = self._advance(state, state.time + self.dt, 0, number)
+        angle = np.linalg.norm(self.pose(result.q).w, axis=1)
+        if angle.max() > TURN_LIMIT:
+            node = int(np.argmax(angle))
+            raise SimulationError(
+                f"{METHOD}: step {number} (t = {result.time:.6g} s): node {node} turned "
+                f"{angle[node]:.4g} rad from rest, near the rotation-vector coordinates' "
+                "singularity at 2 pi (a part turning a whole turn or more, or a twist of a "
+                "turn, is not in this method yet); use nonlinear_full")
+        return result
 
     def _advance(self, state: State, end: float, depth: int, number: int) -> State:
         result, reason = self._attempt(state, end - state.time)
