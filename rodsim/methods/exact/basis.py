@@ -44,8 +44,10 @@ from rodsim.fem.elements import frame_element_matrices
 from rodsim.fem.sections import section_properties
 from rodsim.geometry.graph import RodGraph
 from rodsim.methods.exact.stitch import Fields, StitchMap, factorized
+from rodsim.scene.loads import uniform_acceleration_load
 
 RITZ_DROP = 1e-9  # relative squared norm (N) of a column left after the others are removed
+ACCELERATION_SHAPES = False
 MOTION_SHARE = 1e-8  # the least share of motion (M_r) in a column's norm N (``ritz``)
 
 
@@ -273,6 +275,9 @@ def build_basis(graph: RodGraph, modes: np.ndarray, eigenvalue: np.ndarray, load
         load = np.zeros((graph.node_count, 6))
         np.add.at(load, pattern.nodes, pattern.values)
         shapes.append(solve(load.reshape(-1)))
+    if ACCELERATION_SHAPES and np.any(loads.gravity):
+        for axis in range(3):  # the weight seen from turned parts: every direction
+            shapes.append(solve(uniform_acceleration_load(mass, np.eye(3)[axis]).reshape(-1)))
     if shapes:
         parts.append(node_fields(graph, np.stack(shapes, axis=-1).reshape(
             graph.node_count, 6, -1)))

@@ -22,13 +22,26 @@ Time: generalized-alpha (Chung and Hulbert 1993) in q, the scenario's
     q'_n+1 = q'_n + h (1 - gamma) a_n + h gamma a_n+1,
     (1 - alpha_m) a_n+1 + alpha_m a_n = (1 - alpha_f) q''_n+1 + alpha_f q''_n.
 
-Newton on q_n+1 (k unknowns, a dense k x k solve): the matrix is J^T (K_t + c_v C + c_a M)
-J from the full model's element blocks, plus the change of J^T at fixed forces (one-sided
-differences of the transpose along the k coordinates: the reduction's reaction forces,
-large under loads, make it matter: without it Newton converges only linearly); the change
-of J in the velocity terms is left out. A trial that turns an element past the full
-model's rotation limit or is not finite is halved (at most ``LINE_SEARCH`` times). A step
-that does not converge in ``solver.iterations`` updates is split in halves down to dt /
+Newton on q_n+1 (k unknowns, a dense k x k solve). The matrix is J^T (K_t + c_v C +
+c_a M) J from the full model's element blocks. With ``map_change`` it also holds the
+map's change, by one-sided differences along the k coordinates: of J^T at fixed forces
+(the reduction's reactions) and of the node velocities J q' and accelerations J q'' +
+J' q' at fixed q', q'' (a stiff coordinate turns nodes fast), and the quadratic J' q'
+along q' (central differences, exact): the residual's exact derivative (measured on the
+square frame: spectral radius of I - A^-1 dR/dq 1.8e-8 with it, 0.05 without). It costs
+about 5 k map evaluations, so it is off by default: the steps converge to the same
+tolerance either way (clamped-both 98 m/s^2, 60 steps: the same trajectory, 5.2 updates
+a step both, 36 against 125 ms a step). The matrix is built where there is none (the
+start, a split step) and again when an update shrinks the residual by less than
+``REFRESH``; in between it takes Broyden's rank-one corrections, and the next step
+starts from it (``State.solver_matrix``, so that a resumed run repeats the
+uninterrupted one). The predictor is q''_n+1 = q''_n, held back by 1 / (1 + beta h^2
+lambda_j) on each Ritz coordinate j: a stiff coordinate (omega h >> 1) would otherwise
+overshoot its static response by h^2 beta omega^2 (the rod clamped at both ends under a
+sudden 98 m/s^2: residual 5.7e3 instead of 2.0e2 at the start, and the first step split).
+A trial that turns an element past the full model's rotation limit or is not finite is
+halved (at most ``LINE_SEARCH`` times). A step that does not converge in
+``NEWTON_FACTOR`` times ``solver.iterations`` updates is split in halves down to dt /
 2^``MAX_SPLIT``, then refused with a ``SimulationError`` naming the step.
 
 Node rotations are the rotation vectors w = W q: exact at any angle below a whole turn,
@@ -38,7 +51,9 @@ so (a body frame per part would lift this; not done yet).
 
 Refused before the start (``InputError``, naming the key): moving supports (``support``:
 the inertial terms of a moving frame are not in yet), a per-component modes file
-(``modes``), partial position fixes (``constraints``: a node with one or two position
+(``modes``), graphs with more than ``MAX_CORRECTORS`` / 3 independent loops
+(``geometry``: the correctors would outnumber the modes by far; cgal_dino has 7,807),
+partial position fixes (``constraints``: a node with one or two position
 DOFs fixed: the stitch holds a node's position whole or not at all).
 
 State (``rodsim.methods.base.State``): ``q``, ``q_dot`` the reduced coordinates and rates,
@@ -54,7 +69,7 @@ import numpy as np
 
 from rodsim.errors import InputError, SimulationError
 from rodsim.methods.base import Model, State
-from rodsim.methods.exact.basis import build_basis
+from rodsim.methods.exact.basis import build_basis, closing_edges
 from rodsim.methods.exact.stitch import LocalPose
 from rodsim.methods.nonlinear_full.element import RotationLimitError
 from rodsim.methods.nonlinear_full.model import NonlinearModel
@@ -63,11 +78,12 @@ from rodsim.rotations import log_map
 
 METHOD = "modal_exact"
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
+REFRESH = 0.1  # a new Newton matrix when an update shrinks the residual less than this
+MAX_CORRECTORS = 600  # loop coordinates a graph may need (the lattice's 165 loops: 495)
 TURN_LIMIT = 1.9 * np.pi  # rad: J_l(w) is singular at |w| = 2 pi (module docstring)
 LINE_SEARCH = 6  # halvings of a Newton update that fails to evaluate
 DIFFERENCE = 1e-6  # the transpose's differences, in units of the structure's size
-DEBUG = False
-NEWTON_FACTOR = 2  # updates a step: this times solver.iterations (the rate is linear)
+NEWTON_FACTOR = 2  # updates a step: this times solver.iterations
 
 
 def refuse(model: Model) -> None:
@@ -82,7 +98,13 @@ def refuse(model: Model) -> None:
     if model.forcing.motion is not None:
         raise InputError(f"support: method {METHOD} does not take moving supports yet; "
                          "use nonlinear_full or modal_warping")
-    position_fixed = np.asarray(model.basis.fixed_dof, dtype=bool)[:, :3].sum(axis=1)
+    fixed = np.asarray(model.basis.fixed_dof, dtype=bool)
+    loops = closing_edges(model.graph, fixed[:, :3].all(axis=1)).size
+    if 3 * loops > MAX_CORRECTORS:
+        raise InputError(f"geometry: method {METHOD} adds 3 coordinates per independent loop "
+                         f"and this graph has {loops} ({3 * loops} > {MAX_CORRECTORS}): not "
+                         "at modal cost yet; use modal_warping or nonlinear_full")
+    position_fixed = fixed[:, :3].sum(axis=1)
     partial = np.flatnonzero((position_fixed > 0) & (position_fixed < 3))
     if partial.size:
         raise InputError(f"constraints: method {METHOD} holds a node's position whole or "
@@ -99,9 +121,10 @@ class ExactStepper:
 
     method = METHOD
     kernels = "numpy"
-    keep = False
+    reuse = True  # a step starts from the last step's Newton matrix
     broyden = True  # rank-one updates of the Newton matrix within a step
-    geometric = True  # the change of J^T in the Newton matrix (module docstring)
+    map_change = False  # the map's change in the Newton matrix (module docstring)
+    trace: list | None = None  # a list: (t_n, h, |update|, |residual|) of every update
 
     def __init__(self, model: Model) -> None:
         refuse(model)
@@ -130,6 +153,7 @@ class ExactStepper:
         self.iteration_count = 0
         self.unconverged_steps = 0  # always 0: an unconverged step is refused
         self.split_steps = 0
+        self.matrix_count = 0  # Newton matrices built
         self._poses: dict[bytes, LocalPose] = {}
 
     # -- the map and the reduced residual ---------------------------------------------------
@@ -152,10 +176,11 @@ class ExactStepper:
                                         velocity=velocity, acceleration=acceleration)
         return pose, evaluation, self.map.transpose(pose, evaluation.residual)
 
-    def _matrix(self, pose: LocalPose, evaluation, c_v: float, c_a: float, *,
-                geometric: bool = True) -> np.ndarray:
-        """(k, k) the Newton matrix of the module docstring (c_a M alone with c_v = 0 and
-        ``geometric`` False and no configuration part: pass c_v = None)."""
+    def _matrix(self, pose: LocalPose, evaluation, c_v: float | None, c_a: float, *,
+                rates: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """(k, k) the Newton matrix of the module docstring at the rates ``rates`` (q',
+        q'') (k,); None: without the map's change (the slope c_a J^T M J alone when
+        c_v is None too)."""
         jac = self.map.jacobian(pose)
         edges = self.full.props.edge_nodes
         je = np.concatenate([jac[edges[:, 0]], jac[edges[:, 1]]], axis=1)  # (E, 12, k)
@@ -168,16 +193,42 @@ class ExactStepper:
         if c_v is not None and blocks["follower"] is not None:
             jn = jac[self.full.loads.follower_nodes]
             matrix += np.einsum("nak,nal->kl", jn, blocks["follower"] @ jn)
-        if geometric:
-            residual = evaluation.residual
-            base = self.map.transpose(pose, residual)
-            step = DIFFERENCE * self.q_scale
-            for column in range(pose.q.size):
-                moved = pose.q.copy()
-                moved[column] += step
-                matrix[:, column] += (self.map.transpose(self.map.pose(moved), residual)
-                                      - base) / step
-        return matrix
+        if rates is None:
+            return matrix
+        # The map's change along each coordinate, by one-sided differences: J^T at fixed
+        # forces (the reduction's reactions) and the node velocities J q' and
+        # accelerations J q'' + J' q' at fixed q', q'' (large: a stiff coordinate turns
+        # the nodes fast, so J changes fast along it).
+        v, vdot = rates
+        residual = evaluation.residual
+        base = self.map.transpose(pose, residual)
+        velocity = self.map.apply(pose, v)
+        acceleration = self.map.apply(pose, vdot) + self.map.curvature(pose, v)
+        step = DIFFERENCE * self.q_scale
+        k = pose.q.size
+        d_velocity = np.empty((self.rest.shape[0], 6, k))
+        d_acceleration = np.empty_like(d_velocity)
+        d_rate = np.empty_like(d_velocity)  # of J' q' along q' (c_v times): 2 B(q', e)
+        size = float(np.linalg.norm(v)) + 1e-3 * self.q_scale  # exact: J' q' is quadratic
+        for column in range(k):
+            push = np.zeros(k)
+            push[column] = size
+            d_rate[:, :, column] = (self.map.curvature(pose, v + push)
+                                    - self.map.curvature(pose, v - push)) / (2.0 * size)
+            moved = pose.q.copy()
+            moved[column] += step
+            other = self.map.pose(moved)
+            matrix[:, column] += (self.map.transpose(other, residual) - base) / step
+            d_velocity[:, :, column] = (self.map.apply(other, v) - velocity) / step
+            d_acceleration[:, :, column] = (self.map.apply(other, vdot)
+                                            + self.map.curvature(other, v)
+                                            - acceleration) / step
+        d_ve = np.concatenate([d_velocity[edges[:, 0]], d_velocity[edges[:, 1]]], axis=1)
+        d_acceleration += c_v * d_rate
+        d_ae = np.concatenate([d_acceleration[edges[:, 0]], d_acceleration[edges[:, 1]]],
+                              axis=1)
+        return matrix + np.einsum("eak,eal->kl", je, blocks["velocity"] @ d_ve
+                                  + blocks["mass"] @ d_ae)
 
     # -- state --------------------------------------------------------------------------------
     def initial_state(self, velocity: np.ndarray) -> State:
@@ -192,7 +243,7 @@ class ExactStepper:
         q_dot = flat.T @ (self.mass @ given.reshape(-1))  # M_r = I at rest
         factors = self.full.loads.factors(0.0)
         _, evaluation, residual = self._evaluate(factors, q, q_dot, np.zeros(k))
-        mass = self._matrix(pose, evaluation, None, 1.0, geometric=False)
+        mass = self._matrix(pose, evaluation, None, 1.0)
         acceleration = np.linalg.solve(mass, -residual)
         return State(time=0.0, q=q, q_dot=q_dot, q_ddot=acceleration.copy(),
                      force=acceleration.copy(), work=0.0)
@@ -245,7 +296,9 @@ class ExactStepper:
             v1, _, vdot1 = kinematics(q1)
             return self._evaluate(factors, q1, v1, vdot1)
 
-        q1 = base + h * h * beta * (vdot0 - am * a0) / (1.0 - am)  # q''_n+1 = q''_n
+        # Predictor: q''_n+1 = q''_n, held back on the stiff coordinates (docstring).
+        held = 1.0 / (1.0 + beta * h * h * np.maximum(self.basis.eigenvalue, 0.0))
+        q1 = base + h * h * beta * held * (vdot0 - am * a0) / (1.0 - am)
         try:
             current = evaluate(q1)
         except RotationLimitError as error:
@@ -253,25 +306,30 @@ class ExactStepper:
         floor = 1e-13 * self.q_scale  # an update this small is rounding
         iterations = NEWTON_FACTOR * self.solver.iterations
         reason = f"no convergence in {iterations} updates"
-        matrix = None
+        # A whole step starts from the last whole step's matrix (carried in the state, so
+        # that a resumed run repeats the uninterrupted one); a split step builds its own.
+        whole = abs(h - self.dt) <= 1e-9 * self.dt
+        matrix = state.solver_matrix if whole and self.reuse else None
         for _ in range(iterations):
             self.iteration_count += 1
             pose, evaluation, residual = current
             if matrix is None:
-                matrix = self._matrix(pose, evaluation, c_v, c_a, geometric=self.geometric)
+                self.matrix_count += 1
+                v1, _, vdot1 = kinematics(q1)
+                matrix = self._matrix(pose, evaluation, c_v, c_a,
+                                      rates=(v1, vdot1) if self.map_change else None)
             update = -np.linalg.solve(matrix, residual)
             size = float(np.linalg.norm(update))
-            if DEBUG:
-                print("  it", size, float(np.linalg.norm(q1 - q0)),
-                      float(np.linalg.norm(residual)))
+            if self.trace is not None:
+                self.trace.append((state.time, h, size, float(np.linalg.norm(residual))))
             if not np.isfinite(size):
                 return None, "the Newton update is not finite"
             if size <= self.solver.tolerance * float(np.linalg.norm(q1 - q0)) + floor:
                 q1 = q1 + update
                 v1, a1, vdot1 = kinematics(q1)
                 work = state.work + self._work(state, q1, factors)
-                return State(time=t1, q=q1, q_dot=v1, q_ddot=a1, force=vdot1,
-                             work=work), ""
+                return State(time=t1, q=q1, q_dot=v1, q_ddot=a1, force=vdot1, work=work,
+                             solver_matrix=matrix if whole else None), ""
             fraction, trial = 1.0, None
             for _ in range(LINE_SEARCH + 1):
                 try:
@@ -285,11 +343,13 @@ class ExactStepper:
                 return None, f"a shortened Newton update still fails ({reason})"
             taken = fraction * update
             q1 = q1 + taken
-            if self.broyden:  # the matrix learns what it left out (module docstring)
+            slow = (float(np.linalg.norm(trial[2]))
+                    > REFRESH * float(np.linalg.norm(residual)))
+            if slow:
+                matrix = None  # far from the last matrix's point: a new one
+            elif self.broyden:  # else it learns the change along the update
                 change = trial[2] - residual - matrix @ taken
                 matrix = matrix + np.outer(change, taken) / float(taken @ taken)
-            elif not self.keep:
-                matrix = None
             current = trial
         return None, reason
 
