@@ -77,12 +77,11 @@ def test_registered_under_its_name():
 # -- independent references ---------------------------------------------------------------
 @pytest.mark.parametrize("gravity", [9.8, 19.6])
 def test_paper_rod_settles_on_the_elastica(gravity):
-    """The paper rod (32 nodes, 8 modes + the weight's static shape, 5 s to rest): settled
+    """The paper rod (32 nodes, 8 modes + the static shapes, 5 s to rest): settled
     tip within 1e-3 L of the inextensible elastica. The gap is the 31-element
     discretization (about 5e-4 of the deflection for the corotational elements, see
-    test_chain) plus the reduction's; measured 5.6e-5 and 6.0e-5 L at 9.8 and 19.6 (k =
-    8: the weight's static shape lies in the modes' span to 3e-5). modal_warping misses
-    by 5.6% at 9.8."""
+    test_chain) plus the reduction's; measured 9.5e-5 and 1.6e-4 L at 9.8 and 19.6 (k =
+    9). modal_warping misses by 5.6% at 9.8."""
     graph = rod(32)
     exact = ExactStepper(_model(graph, loads_of(graph, gravity=(0.0, -gravity, 0.0))))
     tip = _run(exact, 150)[-1, -1]
@@ -116,7 +115,7 @@ def test_closed_square_frame_follows_nonlinear_full():
     """A closed square of 0.2 m rubber rods (8 elements a side), one corner clamped, 2.45
     m/s^2 in its plane (its largest displacement about its side: far past linear), 5 s:
     settled max node error within 1% of the largest displacement and RMS over time within
-    3% (the issue's bounds); measured 0.55% settled, 0.53% RMS (modal_warping: 4.3% and
+    3% (the issue's bounds); measured 0.36% settled, 0.34% RMS (modal_warping: 8.8% and
     9.0% on the report's finer frame)."""
     graph = square_frame(side=0.2, per_side=8)
     settled, rms = _against_full(graph, (0.0, -2.45, 0.0), 150)

@@ -10,7 +10,11 @@ Columns, in this order:
   rotation), whether or not the modes file kept them;
 - the static shapes K^-1 f of the scenario's load patterns, so that the linear static
   response of every load is in the basis (a floating part: the self-equilibrated part of
-  f, inertia relief, see ``FreeSolver``);
+  f, inertia relief, see ``FreeSolver``), and with gravity those of a unit acceleration
+  along each axis: a part that turns sees its weight from another side (the square frame
+  at 9.8 m/s^2, hanging folded from its corner: with them settled 0.77% of the largest
+  displacement off nonlinear_full; without, its reduced equilibrium was a saddle, an
+  eigenvalue of -8.4 1/s^2, and it drifted off to 40%);
 - dislocation correctors, one set of three per independent loop of the stitch (a closing
   edge of a spanning forest grown from the held nodes). Why: around a loop a linear
   space of fields closes only to first order; at large rotations the chords miss each
@@ -47,7 +51,7 @@ from rodsim.methods.exact.stitch import Fields, StitchMap, factorized
 from rodsim.scene.loads import uniform_acceleration_load
 
 RITZ_DROP = 1e-9  # relative squared norm (N) of a column left after the others are removed
-ACCELERATION_SHAPES = False
+ACCELERATION_SHAPES = True  # with gravity: the static shapes of unit accelerations
 MOTION_SHARE = 1e-8  # the least share of motion (M_r) in a column's norm N (``ritz``)
 
 
