@@ -18,6 +18,7 @@ from test_nonlinear_full_common import (
     PAPER_LINE_DENSITY,
     STEEL,
     loads_of,
+    make_graph,
     rod,
     square_frame,
     stepper,
@@ -201,3 +202,27 @@ def test_refuses_a_moving_support_before_the_start():
     with pytest.raises(InputError, match="^support: method modal_exact"):
         ExactStepper(_model(graph, loads_of(graph), motion=object()))
 
+
+
+def test_refuses_a_graph_of_many_loops_before_the_start():
+    """A 15 x 15 grid (225 loops) would need 675 loop coordinates: refused, naming the
+    key, before any basis is built (cgal_dino has 7,807 loops)."""
+    from rodsim.modal.basis import ModalBasis
+
+    side = 16
+    grid = np.stack(np.meshgrid(np.arange(side), np.arange(side), indexing="ij"), -1)
+    position = np.concatenate([0.01 * grid.reshape(-1, 2), np.zeros((side * side, 1))], 1)
+    index = np.arange(side * side).reshape(side, side)
+    edges = np.concatenate([np.stack([index[:-1].ravel(), index[1:].ravel()], 1),
+                            np.stack([index[:, :-1].ravel(), index[:, 1:].ravel()], 1)])
+    graph = make_graph(position, edges, fixed=(([0], "all"),))
+    fixed = np.zeros((graph.node_count, 6), dtype=bool)
+    fixed[0] = True
+    basis = ModalBasis(eigenvalue=np.ones(1), shape=np.zeros((1, graph.node_count, 6)),
+                       fixed_dof=fixed, residual=np.zeros(1), graph_digest="")
+    loads = loads_of(graph)
+    model = Model(rest_position=position, mass=None, stiffness=None, basis=basis,
+                  forcing=build_forcing(loads), damping=DampingConfig(), dt=DT,
+                  graph=graph, loads=loads)
+    with pytest.raises(InputError, match="^geometry: method modal_exact .* 225 "):
+        ExactStepper(model)

@@ -56,6 +56,26 @@ the inertial terms of a moving frame are not in yet), a per-component modes file
 partial position fixes (``constraints``: a node with one or two position
 DOFs fixed: the stitch holds a node's position whole or not at all).
 
+Measured (``pipelines/exact_loops.py`` on the report's loop scenes: dt = 1/30 s, mass
+damping 2/s, 10 s, against the report's ``nonlinear_full`` runs; settled largest node
+error over U, the reference's largest displacement / RMS over time of each frame's
+largest error over U; modal_warping's from the report's own comparison; shared 2-core
+machine):
+
+    scene                          modal_exact       k    ms/step   modal_warping
+    square frame, 2.45 m/s^2       0.31% / 0.31%     14   30        8.8% / 9.0%
+    square frame, 9.8              0.77% / 1.5%      14   76        40% / 41%
+    clamped at both ends, 9.8      0.01% / 2.5%      13   9         32% / 35%
+    clamped at both ends, 98       0.27% / 2.0%      13   8         287% / 288%
+    LATTICE_ROW
+    cgal_dino 0.098, 0.98          refused (7,807 loops)          6.4% / 3.3%, 45% / 20%
+    helix on the swinging sphere   refused (moving support)       1.5% / 9.0%
+
+(k counts columns before the Ritz step: modes + static shapes + correctors.) The RMS of
+the clamped rod is its sudden load's first swings (14% at 0.13 s, below 2% from 0.6 s
+on): its first mode (8.9 Hz) is far under-resolved at dt = 1/30 (omega h = 1.9), where
+the two models' numerical damping differs.
+
 State (``rodsim.methods.base.State``): ``q``, ``q_dot`` the reduced coordinates and rates,
 ``q_ddot`` the algorithmic acceleration a, ``force`` the true acceleration q''; ``work``:
 gravity's exactly, the other loads by the trapezoidal rule.
