@@ -137,6 +137,19 @@ def test_rod_clamped_at_both_ends_follows_nonlinear_full():
     assert rms < 3e-2
 
 
+@pytest.mark.parametrize("fixed", [(([0, 32], "position"),),
+                                   (([0], "all"), ([32], "rotation"))],
+                         ids=["pinned_pinned", "clamped_and_rotation_fixed"])
+def test_partial_fixes_follow_nonlinear_full(fixed):
+    """The paper rod (33 nodes) pinned at both ends, or clamped at one and its other end's
+    rotation held, 9.8 m/s^2, 5 s: a pinned node's position is held by the stitch, a held
+    rotation by the basis (its modes do not turn it). Settled within 1% of the largest
+    displacement, RMS within 3%; measured 0.021% / 2.7% and 0.001% / 0.21%."""
+    settled, rms = _against_full(rod(33, fixed=fixed), (0.0, -9.8, 0.0), 150)
+    assert settled < 1e-2
+    assert rms < 3e-2
+
+
 # -- exact rigid motion and the linear limit -------------------------------------------------
 def test_a_free_frame_spins_rigidly():
     """A free steel square frame (no constraint) spun at one turn per second about its

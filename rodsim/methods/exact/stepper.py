@@ -67,7 +67,9 @@ machine):
     square frame, 9.8              0.77% / 1.5%      14   76        40% / 41%
     clamped at both ends, 9.8      0.01% / 2.5%      13   9         32% / 35%
     clamped at both ends, 98       0.27% / 2.0%      13   8         287% / 288%
-    LATTICE_ROW
+    lattice (165 loops)            not measured: k = 504 (495 correctors), 2.5 s a
+                                   step on 5 steps, 15.6 updates a step, 4 splits; the
+                                   full run did not end in 26 CPU minutes    0.58% / 9.6%
     cgal_dino 0.098, 0.98          refused (7,807 loops)          6.4% / 3.3%, 45% / 20%
     helix on the swinging sphere   refused (moving support)       1.5% / 9.0%
 
