@@ -117,8 +117,9 @@ def error_cases() -> tuple[list[Case], list[ChainReference]]:
                     cases.append(rod_case("gravity_9.8", method, modes=modes, axis="modes",
                                           value=modes, references=refs))
         for rate in STEPS_PER_SECOND[1:]:
-            if method == "nonlinear_full" and rate > 300:
-                continue  # 30,000 full steps at 1/3000 s take ~10 minutes; its dt
+            if method in ("nonlinear_full", "modal_exact") and rate > 300:
+                continue  # 30,000 full steps at 1/3000 s take ~10 minutes (modal_exact's
+                # ~8 at 15 ms a step, past make's RUN_TIMEOUT); nonlinear_full's dt
                 # convergence is in its tests
             cases.append(rod_case("gravity_9.8", method, dt=1.0 / rate, axis="dt",
                                   value=f"1/{rate}", references=refs))

@@ -23,19 +23,20 @@ Time: generalized-alpha (Chung and Hulbert 1993) in q, the scenario's
     (1 - alpha_m) a_n+1 + alpha_m a_n = (1 - alpha_f) q''_n+1 + alpha_f q''_n.
 
 Newton on q_n+1 (k unknowns, a dense k x k solve). The matrix is J^T (K_t + c_v C +
-c_a M) J from the full model's element blocks. With ``map_change`` it also holds the
-map's change, by one-sided differences along the k coordinates: of J^T at fixed forces
-(the reduction's reactions) and of the node velocities J q' and accelerations J q'' +
-J' q' at fixed q', q'' (a stiff coordinate turns nodes fast), and the quadratic J' q'
-along q' (central differences, exact): the residual's exact derivative (measured on the
-square frame: spectral radius of I - A^-1 dR/dq 1.8e-8 with it, 0.05 without). It costs
-about 5 k map evaluations, so it is off by default: the steps converge to the same
-tolerance either way (clamped-both 98 m/s^2, 60 steps: the same trajectory, 5.2 updates
-a step both, 36 against 125 ms a step). The matrix is built where there is none (the
-start, a split step) and again when an update shrinks the residual by less than
-``REFRESH``; in between it takes Broyden's rank-one corrections, and the next step
-starts from it (``State.solver_matrix``, so that a resumed run repeats the
-uninterrupted one). The predictor is q''_n+1 = q''_n, held back by 1 / (1 + beta h^2
+c_a M) J from the full model's element blocks, and where that is not enough it also holds
+the map's change, by one-sided differences along the k coordinates: of J^T at fixed
+forces (the reduction's reactions, large under large loads) and of the node velocities J
+q' and accelerations J q'' + J' q' at fixed q', q'' (a stiff coordinate turns nodes
+fast), and the quadratic J' q' along q' (central differences, exact): the residual's
+exact derivative (measured on the square frame: spectral radius of I - A^-1 dR/dq 1.8e-8
+with it, 0.05 without). It costs about 5 k map evaluations, so it is built only when a
+new matrix without it shrank the residual by less than ``REFRESH`` (``map_change``:
+always); the paper rod under a sudden tip load P L^2 / EI = 10 converged by factors of
+0.2 to 0.4 an update without it and split 254 of 300 steps, none with it. A matrix is
+built where there is none (the start, a split step) and again when an update shrinks the
+residual by less than ``REFRESH``; in between it takes Broyden's rank-one corrections,
+and the next step starts from it (``State.solver_matrix``, so that a resumed run repeats
+the uninterrupted one). The predictor is q''_n+1 = q''_n, held back by 1 / (1 + beta h^2
 lambda_j) on each Ritz coordinate j: a stiff coordinate (omega h >> 1) would otherwise
 overshoot its static response by h^2 beta omega^2 (the rod clamped at both ends under a
 sudden 98 m/s^2: residual 5.7e3 instead of 2.0e2 at the start, and the first step split).
@@ -63,17 +64,22 @@ largest error over U; modal_warping's from the report's own comparison; shared 2
 machine):
 
     scene                          modal_exact       k    ms/step   modal_warping
-    square frame, 2.45 m/s^2       0.31% / 0.31%     14   30        8.8% / 9.0%
-    square frame, 9.8              0.77% / 1.5%      14   76        40% / 41%
-    clamped at both ends, 9.8      0.01% / 2.5%      13   9         32% / 35%
-    clamped at both ends, 98       0.27% / 2.0%      13   8         287% / 288%
+    square frame, 2.45 m/s^2       0.31% / 0.31%     14   20        8.8% / 9.0%
+    square frame, 9.8              0.77% / 1.2%      14   110       40% / 41%
+    clamped at both ends, 9.8      0.01% / 2.5%      13   23        32% / 35%
+    clamped at both ends, 98       0.27% / 2.0%      13   30        287% / 288%
     lattice (165 loops)            not measured: k = 504 (495 correctors), 2.5 s a
                                    step on 5 steps, 15.6 updates a step, 4 splits; the
                                    full run did not end in 26 CPU minutes    0.58% / 9.6%
     cgal_dino 0.098, 0.98          refused (7,807 loops)          6.4% / 3.3%, 45% / 20%
     helix on the swinging sphere   refused (moving support)       1.5% / 9.0%
 
-(k counts columns before the Ritz step: modes + static shapes + correctors.) The RMS of
+(k counts columns before the Ritz step: modes + static shapes + correctors; the frame at
+9.8, folded from its corner, splits 14 of its 300 steps, the others none.) The paper
+rod (32 nodes, k = 9) at the report's seven loads, settled tip against the elastica:
+4.4e-5, 9.6e-5, 1.7e-4 L at 4.9, 9.8, 19.6 m/s^2, 1.4e-5, 4.8e-5, 8.5e-5, 1.3e-4 L at
+sudden tip loads P L^2 / EI = 1, 2, 5, 10; 15 to 31 ms a step, 3.6 to 4.6 updates, no
+split. The RMS of
 the clamped rod is its sudden load's first swings (14% at 0.13 s, below 2% from 0.6 s
 on): its first mode (8.9 Hz) is far under-resolved at dt = 1/30 (omega h = 1.9), where
 the two models' numerical damping differs.
@@ -145,7 +151,7 @@ class ExactStepper:
     kernels = "numpy"
     reuse = True  # a step starts from the last step's Newton matrix
     broyden = True  # rank-one updates of the Newton matrix within a step
-    map_change = False  # the map's change in the Newton matrix (module docstring)
+    map_change = False  # the map's change in every Newton matrix (module docstring)
     trace: list | None = None  # a list: (t_n, h, |update|, |residual|) of every update
 
     def __init__(self, model: Model) -> None:
@@ -332,6 +338,7 @@ class ExactStepper:
         # that a resumed run repeats the uninterrupted one); a split step builds its own.
         whole = abs(h - self.dt) <= 1e-9 * self.dt
         matrix = state.solver_matrix if whole and self.reuse else None
+        exact, fresh = self.map_change, False
         for _ in range(iterations):
             self.iteration_count += 1
             pose, evaluation, residual = current
@@ -339,7 +346,8 @@ class ExactStepper:
                 self.matrix_count += 1
                 v1, _, vdot1 = kinematics(q1)
                 matrix = self._matrix(pose, evaluation, c_v, c_a,
-                                      rates=(v1, vdot1) if self.map_change else None)
+                                      rates=(v1, vdot1) if exact else None)
+                fresh = True
             update = -np.linalg.solve(matrix, residual)
             size = float(np.linalg.norm(update))
             if self.trace is not None:
@@ -368,10 +376,13 @@ class ExactStepper:
             slow = (float(np.linalg.norm(trial[2]))
                     > REFRESH * float(np.linalg.norm(residual)))
             if slow:
-                matrix = None  # far from the last matrix's point: a new one
+                # far from the last matrix's point: a new one; the exact one when even
+                # a new matrix without the map's change was that slow
+                exact, matrix = exact or fresh, None
             elif self.broyden:  # else it learns the change along the update
                 change = trial[2] - residual - matrix @ taken
                 matrix = matrix + np.outer(change, taken) / float(taken @ taken)
+                fresh = False
             current = trial
         return None, reason
 
