@@ -68,9 +68,9 @@ machine):
     square frame, 9.8              0.77% / 1.2%      14   110       40% / 41%
     clamped at both ends, 9.8      0.01% / 2.5%      13   23        32% / 35%
     clamped at both ends, 98       0.27% / 2.0%      13   30        287% / 288%
-    lattice (165 loops)            not measured: k = 504 (495 correctors), 2.5 s a
-                                   step on 5 steps, 15.6 updates a step, 4 splits; the
-                                   full run did not end in 26 CPU minutes    0.58% / 9.6%
+    lattice (165 loops)            not measured: k = 506 (495 correctors); 45 steps
+                                   did not end in 7 minutes (> 9 s a step), the 300
+                                   steps not in 26 CPU minutes                0.58% / 9.6%
     cgal_dino 0.098, 0.98          refused (7,807 loops)          6.4% / 3.3%, 45% / 20%
     helix on the swinging sphere   refused (moving support)       1.5% / 9.0%
 
