@@ -155,8 +155,9 @@ def _pairs():
     for axis, label, parameters in _axes():
         # nonlinear_full is the reference here, not a subject: its own stability is in its
         # tests (energy balance, refusal of an unconverged step), and some of these cases
-        # (10,000 nodes, 50,000 steps) would take it an hour.
-        for method in (m for m in methods() if m != REFERENCE_METHOD):
+        # (10,000 nodes, 50,000 steps) would take it an hour. modal_exact (issue 17, first
+        # landing) steps in Python at 15-110 ms: those cases would take it hours too.
+        for method in (m for m in methods() if m not in (REFERENCE_METHOD, "modal_exact")):
             yield (axis, label, method, _case(method, parameters),
                    _case(method, parameters, dt=SMALL_DT))
 

@@ -68,7 +68,7 @@ machine):
     square frame, 9.8              0.77% / 1.2%      14   110       40% / 41%
     clamped at both ends, 9.8      0.01% / 2.5%      13   23        32% / 35%
     clamped at both ends, 98       0.27% / 2.0%      13   30        287% / 288%
-    lattice (165 loops)            not measured: k = 506 (495 correctors); 45 steps
+    lattice (165 loops)            refused: k would be 506 (495 correctors); 45 steps
                                    did not end in 7 minutes (> 9 s a step), the 300
                                    steps not in 26 CPU minutes                0.58% / 9.6%
     cgal_dino 0.098, 0.98          refused (7,807 loops)          6.4% / 3.3%, 45% / 20%
@@ -107,7 +107,8 @@ from rodsim.rotations import log_map
 METHOD = "modal_exact"
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
 REFRESH = 0.1  # a new Newton matrix when an update shrinks the residual less than this
-MAX_CORRECTORS = 600  # loop coordinates a graph may need (the lattice's 165 loops: 495)
+# Loop coordinates a graph may have: the lattice's 165 loops (495) cost > 9 s a step.
+MAX_CORRECTORS = 300
 TURN_LIMIT = 1.9 * np.pi  # rad: J_l(w) is singular at |w| = 2 pi (module docstring)
 LINE_SEARCH = 6  # halvings of a Newton update that fails to evaluate
 DIFFERENCE = 1e-6  # the transpose's differences, in units of the structure's size
