@@ -19,9 +19,16 @@ step does not resolve (spectral radius 0).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
+
+from rodsim.errors import SimulationError
+
+MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
+_State = TypeVar("_State")
 
 
 @dataclass(frozen=True, eq=False)
@@ -185,3 +192,28 @@ def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: 
     transition = exponential[:2 * m, :2 * m] * scale[:, None] / scale[None, :]
     load = exponential[:2 * m, 2 * m:] * (scale * dt**2)[:, None]
     return transition, load
+
+
+def advance_in_halves(attempt: Callable[[_State, float], tuple[_State | None, str]],
+                      state: _State, time: float, end: float, *, number: int, dt: float,
+                      method: str, advice: str, on_split: Callable[[], None],
+                      depth: int = 0) -> _State:
+    """The state at ``end`` from ``state`` at ``time`` s, by ``attempt(state, h)`` -> (the
+    state h s later, or None and why not). A failed attempt is redone as two halves
+    (``on_split()`` is called for each split), down to dt / 2^``MAX_SPLIT``; then
+    ``SimulationError`` names step ``number`` (1-based, of length ``dt``), the sub-step,
+    the reason and ``advice``."""
+    result, reason = attempt(state, end - time)
+    if result is not None:
+        return result
+    if depth == MAX_SPLIT:
+        raise SimulationError(
+            f"{method}: step {number} (t = {(number - 1) * dt:.6g} s to {number * dt:.6g} s) "
+            f"did not converge: {reason} (sub-step from t = {time:.6g} s of dt / "
+            f"{2 ** depth}); lower dt or the loads, or {advice}")
+    on_split()
+    middle_time = time + 0.5 * (end - time)
+    halves = {"number": number, "dt": dt, "method": method, "advice": advice,
+              "on_split": on_split, "depth": depth + 1}
+    middle = advance_in_halves(attempt, state, time, middle_time, **halves)
+    return advance_in_halves(attempt, middle, middle_time, end, **halves)

@@ -43,7 +43,7 @@ sudden 98 m/s^2: residual 5.7e3 instead of 2.0e2 at the start, and the first ste
 A trial that turns an element past the full model's rotation limit or is not finite is
 halved (at most ``LINE_SEARCH`` times). A step that does not converge in
 ``NEWTON_FACTOR`` times ``solver.iterations`` updates is split in halves down to dt /
-2^``MAX_SPLIT``, then refused with a ``SimulationError`` naming the step.
+2^``integrators.MAX_SPLIT``, then refused with a ``SimulationError`` naming the step.
 
 Node rotations are the rotation vectors w = W q: exact at any angle below a whole turn,
 but J_l(w) is singular at |w| = 2 pi, so a run whose node turns past ``TURN_LIMIT``
@@ -99,13 +99,13 @@ from rodsim.errors import InputError, SimulationError
 from rodsim.methods.base import Model, State
 from rodsim.methods.exact.basis import build_basis, closing_edges
 from rodsim.methods.exact.stitch import LocalPose
+from rodsim.methods.integrators import advance_in_halves
 from rodsim.methods.nonlinear_full.element import RotationLimitError
 from rodsim.methods.nonlinear_full.model import NonlinearModel
 from rodsim.methods.nonlinear_full.stepper import GeneralizedAlpha, WorldForcing
 from rodsim.rotations import log_map
 
 METHOD = "modal_exact"
-MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
 REFRESH = 0.1  # a new Newton matrix when an update shrinks the residual less than this
 # Loop coordinates a graph may have: the lattice's 165 loops (495) cost > 9 s a step.
 MAX_CORRECTORS = 300
@@ -280,7 +280,7 @@ class ExactStepper:
     def step(self, state: State) -> State:
         """The state one step (dt) later; ``SimulationError`` if it cannot be solved."""
         number = int(round(state.time / self.dt)) + 1
-        result = self._advance(state, state.time + self.dt, 0, number)
+        result = self._advance(state, number)
         angle = np.linalg.norm(self.pose(result.q).w, axis=1)
         if angle.max() > TURN_LIMIT:
             node = int(np.argmax(angle))
@@ -291,20 +291,15 @@ class ExactStepper:
                 "turn, is not in this method yet); use nonlinear_full")
         return result
 
-    def _advance(self, state: State, end: float, depth: int, number: int) -> State:
-        result, reason = self._attempt(state, end - state.time)
-        if result is not None:
-            return result
-        if depth == MAX_SPLIT:
-            raise SimulationError(
-                f"{METHOD}: step {number} (t = {(number - 1) * self.dt:.6g} s to "
-                f"{number * self.dt:.6g} s) did not converge: {reason} (sub-step from "
-                f"t = {state.time:.6g} s of dt / {2 ** depth}); lower dt or the loads, or "
-                "use nonlinear_full")
+    def _advance(self, state: State, number: int) -> State:
+        """Step ``number`` from ``state``, in halves where Newton fails (``integrators``)."""
+        return advance_in_halves(
+            self._attempt, state, state.time, state.time + self.dt, number=number, dt=self.dt,
+            method=METHOD, advice="use nonlinear_full",
+            on_split=self._count_split)
+
+    def _count_split(self) -> None:
         self.split_steps += 1
-        middle = self._advance(state, state.time + 0.5 * (end - state.time), depth + 1,
-                               number)
-        return self._advance(middle, end, depth + 1, number)
 
     def _attempt(self, state: State, h: float) -> tuple[State | None, str]:
         s = self.scheme

@@ -32,7 +32,7 @@ tolerance within ``STALE_UPDATES`` more residuals (on the lattice a matrix costs
 CPU, 4.7 of them the inertial tangent, a residual 2.2 ms). No matrix is kept across
 steps: a step depends on its start state alone, so that a resumed run repeats the
 uninterrupted one bit for bit. A step that does not converge in
-``solver.iterations`` updates is redone as two half steps, down to dt / 2^``MAX_SPLIT``,
+``solver.iterations`` updates is redone as two half steps, down to dt / 2^``integrators.MAX_SPLIT``,
 and past that refused with a ``SimulationError`` naming the step, its time and what
 failed. Measured on the paper lattice (170 nodes, 336 rods, dt = 1/30 s, 10 s, on the
 shared 2-core machine): at rubber density 3.16 updates and 1.80 matrices a step (3.0 and
@@ -68,9 +68,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from rodsim.config.scenario import DampingConfig, SolverConfig
-from rodsim.errors import SimulationError
 from rodsim.geometry.graph import RodGraph
 from rodsim.methods.base import State
+from rodsim.methods.integrators import advance_in_halves
 from rodsim.methods.nonlinear_full.model import NonlinearModel, Supports
 from rodsim.methods.nonlinear_full.system import Linearization, SparseSolver, newton
 from rodsim.rotations import exp_map, left_jacobian, log_map
@@ -81,7 +81,6 @@ from rodsim.scene.loads import LoadSet, Profile
 # lattice (13 against 2.3 ms), and at most 3 stale updates keep the step within
 # ``solver.iterations`` (no more split steps: measured 3 of 300 with 2, 3 or 4).
 STALE_UPDATES = 3
-MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
 
 
 @dataclass(frozen=True)
@@ -230,22 +229,17 @@ class NonlinearFullStepper:
     def step(self, state: State) -> State:
         """The state one step (dt) later; ``SimulationError`` if it cannot be solved."""
         number = int(round(state.time / self.dt)) + 1
-        return self._advance(state, state.time + self.dt, 0, number)
+        return self._advance(state, number)
 
-    def _advance(self, state: State, end: float, depth: int, number: int) -> State:
-        result, reason = self._attempt(state, end - state.time)
-        if result is not None:
-            return result
-        if depth == MAX_SPLIT:
-            raise SimulationError(
-                f"nonlinear_full: step {number} (t = {(number - 1) * self.dt:.6g} s to "
-                f"{number * self.dt:.6g} s) did not converge: {reason} (sub-step from "
-                f"t = {state.time:.6g} s of dt / {2 ** depth}); lower dt or the loads, or "
-                "raise solver.iterations")
+    def _advance(self, state: State, number: int) -> State:
+        """Step ``number`` from ``state``, in halves where Newton fails (``integrators``)."""
+        return advance_in_halves(
+            self._attempt, state, state.time, state.time + self.dt, number=number, dt=self.dt,
+            method="nonlinear_full", advice="raise solver.iterations",
+            on_split=self._count_split)
+
+    def _count_split(self) -> None:
         self.split_steps += 1
-        middle = self._advance(state, state.time + 0.5 * (end - state.time), depth + 1,
-                               number)
-        return self._advance(middle, end, depth + 1, number)
 
     def _attempt(self, state: State, h: float) -> tuple[State | None, str]:
         model, scheme = self.model, self.scheme
