@@ -48,42 +48,22 @@ from rodsim.methods.nonlinear_full.inertia import (
 from rodsim.methods.nonlinear_full.system import Scatter
 from rodsim.rotations import log_map, skew
 from rodsim.scene.loads import LoadSet
+from rodsim.scene.supports import MotionState
 
 _MOTION_STEP = 1e-4  # s: central differences of a motion given as bare poses
 CHUNK_EDGES = 1024
 
 
-@dataclass(frozen=True)
-class Pose:
-    """The support body at one time, world axes: ``rotation`` Q (3, 3), ``pivot`` p and
-    ``offset`` d (m), d' and d'' (m/s, m/s^2), spatial omega (rad/s) and alpha (rad/s^2)."""
-
-    rotation: np.ndarray
-    pivot: np.ndarray
-    offset: np.ndarray
-    velocity: np.ndarray
-    acceleration: np.ndarray
-    angular_velocity: np.ndarray
-    angular_acceleration: np.ndarray
-
-
 def _pose_function(motion):
-    """t -> ``Pose`` for a motion given as an object with ``state(t)`` (``rodsim.scene.supports``),
-    a callable returning a ``MotionState``, or a callable returning (Q, pivot, offset); for
-    the last, rates come from central differences (error ~ (1e-4 s)^2 times the motion's
-    third derivative)."""
+    """t -> ``MotionState`` (``rodsim.scene.supports``) for a motion given as an object
+    with ``state(t)``, a callable returning a ``MotionState``, or a callable returning
+    (Q, pivot, offset); for the last, rates come from central differences (error ~
+    (1e-4 s)^2 times the motion's third derivative)."""
 
     def sample(t):
-        value = motion.state(t) if hasattr(motion, "state") else motion(t)
-        if hasattr(value, "rotation"):
-            return Pose(np.asarray(value.rotation), np.asarray(value.pivot),
-                        np.asarray(value.offset), np.asarray(value.velocity),
-                        np.asarray(value.acceleration), np.asarray(value.angular_velocity),
-                        np.asarray(value.angular_acceleration))
-        return value
+        return motion.state(t) if hasattr(motion, "state") else motion(t)
 
-    first = sample(0.0)
-    if isinstance(first, Pose):
+    if isinstance(sample(0.0), MotionState):
         return sample
 
     def poses(t):
@@ -97,8 +77,8 @@ def _pose_function(motion):
         (q2m, _, d2m), (q1m, _, d1m), (q, p, d), (q1, _, d1), (q2, _, d2) = poses(t)
         h = _MOTION_STEP
         alpha = (omega(q, q2, 2 * h) - omega(q2m, q, 2 * h)) / (2 * h)
-        return Pose(q, p, d, (d1 - d1m) / (2 * h), (d1 - 2 * d + d1m) / h**2,
-                    omega(q1m, q1, 2 * h), alpha)
+        return MotionState(q, log_map(q), p, d, (d1 - d1m) / (2 * h),
+                           (d1 - 2 * d + d1m) / h**2, omega(q1m, q1, 2 * h), alpha)
 
     return from_poses
 
