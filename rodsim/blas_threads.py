@@ -11,6 +11,7 @@ threadpoolctl limits the pools while the context lasts; without it, nothing chan
 from __future__ import annotations
 
 import contextlib
+import functools
 
 
 def one_blas_thread():
@@ -21,3 +22,13 @@ def one_blas_thread():
     except ImportError:
         return contextlib.nullcontext()
     return threadpool_limits(limits=1)
+
+
+def with_one_blas_thread(function):
+    """``function`` run inside ``one_blas_thread()`` at every call."""
+    @functools.wraps(function)
+    def limited(*args, **kwargs):
+        with one_blas_thread():
+            return function(*args, **kwargs)
+
+    return limited

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rodsim.blas_threads import one_blas_thread
+from rodsim.blas_threads import with_one_blas_thread
 from rodsim.errors import SimulationError
 from rodsim.methods.base import State, Stepper
 from rodsim.scene.loads import Forcing
@@ -136,6 +136,7 @@ def _worst_node(stepper: Stepper, state: State) -> tuple[int, str]:
     return node, f"moved {displacement[node]:.3g} m"
 
 
+@with_one_blas_thread
 def simulate(stepper: Stepper, state: State, *, steps: int, every: int = 1,
              fields: tuple[str, ...] = ("position", "rotation"), energy: bool = True,
              sink: Callable[[Frame], None] | None = None, energy_factor: float = 1e6,
@@ -155,22 +156,6 @@ def simulate(stepper: Stepper, state: State, *, steps: int, every: int = 1,
     continues from a checkpoint (its state replaces ``state``; its frames were handed over
     before): the steps, frames and checks that follow are those of the uninterrupted run,
     bit for bit. BLAS runs on one thread meanwhile (``rodsim.blas_threads``)."""
-    with one_blas_thread():
-        return _simulate(stepper, state, steps=steps, every=every, fields=fields,
-                         energy=energy, sink=sink, energy_factor=energy_factor,
-                         progress_description=progress_description, resume_from=resume_from,
-                         on_checkpoint=on_checkpoint,
-                         checkpoint_interval_s=checkpoint_interval_s,
-                         stop_requested=stop_requested)
-
-
-def _simulate(stepper: Stepper, state: State, *, steps: int, every: int,
-              fields: tuple[str, ...], energy: bool, sink: Callable[[Frame], None] | None,
-              energy_factor: float, progress_description: str | None,
-              resume_from: Checkpoint | None,
-              on_checkpoint: Callable[[Checkpoint], None] | None,
-              checkpoint_interval_s: float,
-              stop_requested: Callable[[], bool] | None) -> RunResult:
     from rodsim.progress import progress
 
     sink = sink or (lambda frame: None)
