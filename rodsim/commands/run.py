@@ -140,12 +140,18 @@ def _check_rigid_motions(scenario, graph, basis, loads) -> None:
                 "force of this load would be lost; add a constraint or use modes.rigid: keep")
 
 
+def _fixed_dofs(graph, basis):
+    """(N, 6) bool fixed DOFs: the modes file's, or the graph's constraints without one."""
+    from rodsim.fem.assembly import fixed_dof_mask
+
+    return fixed_dof_mask(graph) if basis is None else basis.fixed_dof
+
+
 def build_model(scenario, graph, basis):
     """The ``methods.base.Model`` of a scenario on a graph with its modal basis (None for
     a method that needs none). K and M are assembled (scipy.sparse) for ``linear_full``
     only; the others get M as an operator (``fem.assembly.ElementMass``: the gravity load,
     initial velocities) and no K."""
-    from rodsim.fem.assembly import fixed_dof_mask
     from rodsim.methods.base import Model
     from rodsim.scene.loads import build_forcing, build_loads
 
@@ -158,7 +164,7 @@ def build_model(scenario, graph, basis):
 
         stiffness, mass = None, ElementMass(graph)
     loads = build_loads(scenario, graph, mass)
-    fixed = fixed_dof_mask(graph) if basis is None else basis.fixed_dof
+    fixed = _fixed_dofs(graph, basis)
     if basis is not None:
         _check_rigid_motions(scenario, graph, basis, loads)
     for pattern in loads.patterns:
@@ -200,7 +206,6 @@ def _read_basis(args, scenario, graph):
 def main(args) -> int:
     from rodsim.config import load_scenario
     from rodsim.errors import SimulationError
-    from rodsim.fem.assembly import fixed_dof_mask
     from rodsim.methods.compiling import announce
     from rodsim.methods.registry import FULL_METHODS, make_stepper
     from rodsim.scene.loads import initial_velocity
@@ -225,8 +230,7 @@ def main(args) -> int:
     output = scenario.output
     energies = ENERGY_NAMES if output.energy else ()
     time = scenario.time
-    fixed = basis.fixed_dof if basis is not None else fixed_dof_mask(graph)
-    free_dofs = int((~fixed).sum())
+    free_dofs = int((~_fixed_dofs(graph, basis)).sum())
     full = scenario.method in FULL_METHODS
     attributes = {
         "method": scenario.method,
