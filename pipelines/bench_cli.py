@@ -68,7 +68,10 @@ _BACKGROUND = re.compile(r"\(process (\d+),")
 
 
 def _environment(cache: Path | None) -> dict:
-    env = dict(os.environ)
+    # Python writes its bytecode cache as a user's does (this sandbox's environment sets
+    # PYTHONDONTWRITEBYTECODE, which recompiles every edited module at each start: 0.08 s).
+    env = {key: value for key, value in os.environ.items()
+           if key != "PYTHONDONTWRITEBYTECODE"}
     if cache is not None:
         env["NUMBA_CACHE_DIR"] = str(cache)
     return env

@@ -13,14 +13,16 @@ import os
 import sys
 
 from rodsim import __version__
+from rodsim.blas_threads import VARIABLES, pools_started_single
 from rodsim.errors import InputError, SimulationError
 
 # One BLAS thread unless the user says otherwise: rodsim's dense work is on small matrices
 # (modal systems, 3m x 3m exponentials), where two OpenBLAS threads contending for two
 # cores made a 24 x 24 expm 33 times slower here (1.13 ms against 0.034 ms); the large
 # sparse solves already limit BLAS to one thread. Set before numpy loads to take effect.
-for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+for _variable in VARIABLES:
     os.environ.setdefault(_variable, "1")
+pools_started_single()
 
 COMMANDS = ("build", "modes", "run", "render", "export", "compare")
 

@@ -9,7 +9,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from rodsim.methods.chain import kinematics, mechanics
 from rodsim.methods.chain.structure import RodChain
@@ -117,7 +116,7 @@ def chain_modes(chain: RodChain, mode_count: int | None, *,
         size = 3 * (edges.stop - edges.start)
         k_diag = stiffness[edges].ravel()
         m_tree = mass[tree, :size, :size]
-        eigenvalue, vectors = scipy.linalg.eigh(np.diag(k_diag), m_tree)
+        eigenvalue, vectors = _generalized_eigh(k_diag, m_tree)
         count = size if mode_count is None else min(int(mode_count), size)
         while count < size and eigenvalue[count] <= eigenvalue[count - 1] * (1 + _DEGENERATE):
             count += 1  # keep a degenerate pair (a round rod's two bending planes) whole
@@ -139,6 +138,16 @@ def chain_modes(chain: RodChain, mode_count: int | None, *,
     return ChainBasis(theta=out, eigenvalue=np.concatenate(values),
                       tree_modes=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
                       vibration_count=np.array(vibration))
+
+
+def _generalized_eigh(k_diag: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """K x = lambda M x for K = diag(k_diag) and M (n, n) SPD: (eigenvalues (n,) ascending,
+    M-orthonormal vectors (n, n)), by M = L L^T and the standard problem of L^-1 K L^-T
+    (LAPACK's sygv reduction, in numpy: scipy.linalg's import costs 0.2 s of a run)."""
+    lower = np.linalg.cholesky(mass)
+    inverse = np.linalg.solve(lower, np.eye(lower.shape[0]))
+    eigenvalue, vectors = np.linalg.eigh((inverse * k_diag) @ inverse.T)
+    return eigenvalue, inverse.T @ vectors
 
 
 def _ritz(modes: np.ndarray, shapes: list[np.ndarray], k_diag: np.ndarray,

@@ -18,8 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import sparse
-from scipy.sparse import csgraph
 
 from rodsim.errors import InputError
 from rodsim.fem.sections import section_properties
@@ -96,6 +94,30 @@ def refuse(what: str) -> InputError:
     return InputError(f"method {METHOD}: {what}")
 
 
+def _breadth_first(node_count: int, a: np.ndarray, b: np.ndarray,
+                   root: int) -> tuple[np.ndarray, np.ndarray]:
+    """(order, predecessor) of a breadth-first search from ``root`` over the undirected
+    edges a[i]-b[i] of a graph of ``node_count`` nodes, each node's neighbours in the order
+    of their indices: the nodes reached (int64), and (node_count,) each one's predecessor
+    (-1: the root and the nodes not reached). Plain Python: at most a few thousand links
+    reach this (``MAX_TREE_EDGES``), and scipy's import costs 0.2 s of a run's start."""
+    ends, others = np.concatenate([a, b]), np.concatenate([b, a])
+    sorter = np.lexsort((others, ends))
+    neighbours = others[sorter].tolist()
+    bounds = np.searchsorted(ends[sorter], np.arange(node_count + 1)).tolist()
+    predecessor = [-1] * node_count
+    seen = [False] * node_count
+    seen[root] = True
+    order = [root]
+    for node in order:  # the list grows as it is read: the queue
+        for other in neighbours[bounds[node]:bounds[node + 1]]:
+            if not seen[other]:
+                seen[other] = True
+                predecessor[other] = node
+                order.append(other)
+    return np.array(order, dtype=np.int64), np.array(predecessor, dtype=np.int64)
+
+
 def build_chain(graph: RodGraph, fixed_dof: np.ndarray) -> RodChain:
     """The forest of ``graph`` rooted at its clamped nodes (``fixed_dof`` (N, 6) all True).
 
@@ -117,10 +139,7 @@ def build_chain(graph: RodGraph, fixed_dof: np.ndarray) -> RodChain:
     # from the clamps exactly when this graph is a tree.
     rows = np.concatenate([edges[moving, 0], np.full(roots.size, node_count)])
     cols = np.concatenate([edges[moving, 1], roots])
-    adjacency = sparse.coo_matrix((np.ones(rows.size), (rows, cols)),
-                                  shape=(node_count + 1, node_count + 1)).tocsr()
-    order, predecessor = csgraph.breadth_first_order(adjacency, node_count, directed=False,
-                                                     return_predecessors=True)
+    order, predecessor = _breadth_first(node_count + 1, rows, cols, node_count)
     unreached = np.setdiff1d(np.arange(node_count), order)
     if unreached.size:
         raise refuse(f"node {int(unreached[0])} is on a part of the graph with no clamped "
@@ -140,10 +159,13 @@ def build_chain(graph: RodGraph, fixed_dof: np.ndarray) -> RodChain:
     free = np.flatnonzero(~clamped)
     child = free[np.argsort(rank[free], kind="stable")]
     start = predecessor[child].astype(np.int64)
-    tree_graph = sparse.coo_matrix(
-        (np.ones(child.size), (child, start)), shape=(node_count, node_count)).tocsr()
-    tree_graph = tree_graph[~clamped][:, ~clamped]
-    _, label = csgraph.connected_components(tree_graph, directed=False)
+    # Each free node's tree is that of its branch's top, the free node hung from a clamp.
+    top = np.arange(node_count)
+    for node in child.tolist():  # parents first
+        above = int(predecessor[node])
+        if not clamped[above]:
+            top[node] = top[above]
+    _, label = np.unique(top[free], return_inverse=True)
     node_tree = np.full(node_count, -1, dtype=np.int64)
     node_tree[free] = label
     # Trees numbered by their first link; links stay breadth first inside a tree.
