@@ -648,26 +648,26 @@ def test_steps_in_blocks_repeat_the_steps_one_by_one(tmp_path, paper, case):
     "{gravity: [0, -9.8, 0]}",  # steady: blocks of steps, outputs computed in them
     "{point: [{nodes: [11], force: [0, -0.004, 0.001], frame: node, "
     "profile: {smooth_ramp: {duration: 0.2}}}]}"])  # one compiled call a step
-def test_interpreted_kernels_give_the_compiled_result_bit_for_bit(tmp_path, loads):
-    """A cold cache's run steps with the kernels' interpreted twins (``chain.kernels``):
-    the same states, positions, rotations and energies as the compiled kernels, bit for
-    bit, so that the first run on a machine and the second agree exactly."""
-    from rodsim.methods import compiled
-
-    if not compiled.HAVE_NUMBA:
-        pytest.skip("numba not installed: both are interpreted")
+def test_interpreted_and_ahead_kernels_give_the_compiled_result_bit_for_bit(
+        tmp_path, loads, ahead_cache, monkeypatch):
+    """A cold cache's run steps with the kernels' interpreted twins, a warm one with the
+    ahead-of-time module (``chain.kernels``): the same states, positions, rotations and
+    energies as numba's compiled kernels, bit for bit, so that the first run on a machine
+    and the later ones agree exactly."""
     graph, basis = _structure(tmp_path, ROD.replace("NODES", "12"))
     text = _scene(loads, duration=0.5, extra="initial: {velocity: [{velocity: [0, 0, 0.02]}]}\n")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(ahead_cache))  # where ahead.load looks
     runs = {}
-    for kernels in ("numba", "python"):
+    for kernels in ("numba", "python", "ahead"):
         stepper, result, frames = _run(tmp_path, graph, basis, text, kernels=kernels,
                                        fields=("position", "rotation", "velocity"),
                                        keep_last=False)
         assert stepper.kernels == kernels
         runs[kernels] = result, frames
-    (compiled_result, compiled_frames), (plain_result, plain_frames) = runs.values()
-    assert np.array_equal(compiled_result.state.q, plain_result.state.q)
-    for first, second in zip(compiled_frames, plain_frames, strict=True):
-        for name, values in first.arrays.items():
-            assert np.array_equal(values, second.arrays[name]), name
-        assert first.energy == second.energy
+    compiled_result, compiled_frames = runs.pop("numba")
+    for other_result, other_frames in runs.values():
+        assert np.array_equal(compiled_result.state.q, other_result.state.q)
+        for first, second in zip(compiled_frames, other_frames, strict=True):
+            for name, values in first.arrays.items():
+                assert np.array_equal(values, second.arrays[name]), name
+            assert first.energy == second.energy

@@ -21,12 +21,12 @@ def test_the_stamp_covers_the_kernel_modules_of_the_folder_only(tmp_path):
     _touch(helper, "@kernel\ndef helper(x):\n    return x + 1\n")
     _touch(caller, "@kernel\ndef caller(x):\n    return helper(x)\n")
     _touch(stepper, "class Stepper:\n    pass\n")
-    first = compiled._stamp_of(str(caller))
-    assert compiled._stamp_of(str(helper)) == first  # one stamp for the folder
+    first = compiled.source_stamp(str(caller))
+    assert compiled.source_stamp(str(helper)) == first  # one stamp for the folder
     _touch(stepper, "class Stepper:\n    '''Edited.'''\n")
-    assert compiled._stamp_of(str(caller)) == first
+    assert compiled.source_stamp(str(caller)) == first
     _touch(helper, "@kernel\ndef helper(x):\n    return x + 2\n")
-    assert compiled._stamp_of(str(caller)) != first
+    assert compiled.source_stamp(str(caller)) != first
 
 
 def test_kernels_under_methods_use_the_folder_stamp():
@@ -36,4 +36,4 @@ def test_kernels_under_methods_use_the_folder_stamp():
 
     locator = horner._cache._impl._locator  # numba internals: this test pins them
     assert isinstance(locator, compiled.FolderStampLocator)
-    assert locator.get_source_stamp() == compiled._stamp_of(horner.py_func.__code__.co_filename)
+    assert locator.get_source_stamp() == compiled.source_stamp(horner.py_func.__code__.co_filename)

@@ -35,7 +35,7 @@ def _start(rod, tmp_path, steps: int) -> subprocess.Popen:
     scenario.write_text("loads: {gravity: [0, -9.8, 0]}\n"
                         f"time: {{dt: 0.0333333333333333, steps: {steps}}}\n"
                         "method: modal_chain\n")
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"), RODSIM_BACKGROUND_COMPILE="1")
     return subprocess.Popen(
         [sys.executable, "-m", "rodsim", "run", str(scenario), "--graph", str(rod[0]),
          "--modes", str(rod[1]), "-o", str(tmp_path / "out.h5")], cwd=ROOT, env=env,

@@ -7,6 +7,7 @@ Each check runs the CLI in-process inside a fresh interpreter and then inspects
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -27,11 +28,12 @@ print(json.dumps({"code": code, "modules": top, "rodsim": ours}))
 """
 
 
-def imported_by(*arguments: str, ours: bool = False):
+def imported_by(*arguments: str, ours: bool = False, env: dict | None = None):
     """(exit code, top-level modules imported) of ``rodsim ARGUMENTS`` in a fresh
-    interpreter; with ``ours`` also the ``rodsim.*`` modules."""
+    interpreter (with ``env`` added to its environment); with ``ours`` also the
+    ``rodsim.*`` modules."""
     result = subprocess.run([sys.executable, "-c", PROBE, *arguments], capture_output=True,
-                            text=True, cwd=ROOT, check=True)
+                            text=True, cwd=ROOT, check=True, env={**os.environ, **(env or {})})
     report = json.loads(result.stdout.strip().splitlines()[-1])
     if ours:
         return report["code"], set(report["modules"]), set(report["rodsim"])
@@ -98,3 +100,27 @@ def test_a_small_modal_run_imports_no_kernel_module_numba_or_scipy(paper_rod, me
     assert not modules & set(HEAVY), modules & set(HEAVY)
     assert not {name for name in ours if name.startswith(KERNEL_MODULES)}, ours
     assert "rodsim.simulate" in ours and "h5py" in modules  # the probe saw the run
+
+
+def test_a_warm_modal_chain_run_steps_ahead_of_time_without_numba_or_scipy(paper_rod,
+                                                                           ahead_cache):
+    """With the ahead-of-time module in the cache (``rodsim.methods.ahead``), ``rodsim run``
+    of the paper rod with modal_chain imports neither numba nor the chain's kernel modules
+    nor scipy: its start is a linear_modal run's."""
+    scenario = paper_rod / "modal_chain.yaml"
+    scenario.write_text("loads: {gravity: [0, -9.8, 0]}\ntime: {dt: 0.01, steps: 5}\n"
+                        "method: modal_chain\n")
+    output = paper_rod / "modal_chain.traj.h5"
+    code, modules, ours = imported_by("run", str(scenario), "--graph", str(paper_rod / "rod.h5"),
+                                      "--modes", str(paper_rod / "modes.h5"), "-o", str(output),
+                                      ours=True, env={"NUMBA_CACHE_DIR": str(ahead_cache)})
+    assert code == 0
+    assert not modules & set(HEAVY), modules & set(HEAVY)
+    kernels = {f"rodsim.methods.chain.{name}" for name in ("kinematics", "mechanics", "newton",
+                                                           "series")}
+    assert not ours & kernels, ours & kernels
+    assert "rodsim.methods.chain.stepper" in ours  # the probe saw the chain run
+    import h5py
+
+    with h5py.File(output, "r") as h5:
+        assert h5.attrs["kernels"] == "ahead"

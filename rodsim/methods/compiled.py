@@ -144,7 +144,8 @@ def _folder_stamp(stamps: tuple) -> bytes:
     return digest.digest()
 
 
-def _stamp_of(py_file: str) -> bytes:
+def source_stamp(py_file: str) -> bytes:
+    """The stamp of the kernels of ``py_file``'s folder (see the module docstring)."""
     files = sorted(Path(py_file).resolve().parent.glob("*.py")) + list(_SHARED)
     return _folder_stamp(tuple((str(path), os.stat(path).st_mtime_ns, os.stat(path).st_size)
                                for path in files))
@@ -163,7 +164,7 @@ class FolderStampLocator:
     ``rodsim/methods/`` covers its whole folder (see the module docstring)."""
 
     def get_source_stamp(self):
-        return _stamp_of(self._py_file)
+        return source_stamp(self._py_file)
 
     @classmethod
     def from_function(cls, py_func, py_file):

@@ -10,7 +10,8 @@ compiles which follow belong to; the line comes with the first compile only (num
 
 ``compile_in_background(method, module)`` starts ``python -m module`` (which compiles
 that method's kernels into the cache) as a detached process, at most one per method at a
-time (a lock file in the cache), and returns its process id.
+time (a lock file in the cache), and returns its process id; ``RODSIM_BACKGROUND_COMPILE=0``
+turns that off (``background_allowed``).
 """
 
 from __future__ import annotations
@@ -119,6 +120,12 @@ def _lock_path(method: str) -> Path:
     folder = os.environ.get("NUMBA_CACHE_DIR") or str(Path(__file__).resolve().parent
                                                       / "__pycache__")
     return Path(folder) / f"rodsim-compiling-{method}.lock"
+
+
+def background_allowed() -> bool:
+    """False when ``RODSIM_BACKGROUND_COMPILE=0``: no detached compile (batch systems, the
+    test suite); a run then compiles what it needs itself."""
+    return os.environ.get("RODSIM_BACKGROUND_COMPILE", "1") != "0"
 
 
 def compile_in_background(method: str, module: str) -> int | None:

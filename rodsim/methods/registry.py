@@ -7,7 +7,8 @@ method, but for ``WHOLE_GRAPH_METHODS`` (``modal_exact`` refuses it). ``METHOD_N
 is what the scenario reader accepts, the default first.
 
 Kernels: a stepper's ``kernels`` attribute names the code it steps with ("numpy",
-"numba", or "python": the chain's kernels interpreted, see ``chain.kernels``), which a
+"numba", "ahead": the chain's kernels compiled ahead of time, or "python": the chain's
+kernels interpreted, see ``chain.kernels``), which a
 trajectory records; ``make_stepper(..., kernels=...)`` asks for that code again (a resumed
 run), ``steps`` tells a method that chooses by the run's length how long it will be.
 """

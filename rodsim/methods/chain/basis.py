@@ -10,7 +10,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rodsim.methods.chain import kinematics, mechanics
 from rodsim.methods.chain.structure import RodChain
 
 _DEGENERATE = 1e-6  # relative eigenvalue gap below which two modes are one degenerate pair
@@ -70,14 +69,14 @@ def _canonical_signs(vectors: np.ndarray) -> np.ndarray:
 
 
 def chain_modes(chain: RodChain, mode_count: int | None, *,
-                load_patterns: tuple[np.ndarray, ...] = (), kinematics=kinematics,
-                mechanics=mechanics) -> ChainBasis:
+                load_patterns: tuple[np.ndarray, ...] = (), kinematics,
+                mechanics) -> ChainBasis:
     """The reduced basis of the module docstring.
 
     ``mode_count``: vibration modes per tree (None: every joint DOF, no reduction).
     ``load_patterns``: (N, 6) nodal loads (force N, moment N m) in world axes at rest whose
-    static shapes join the basis. ``kinematics``, ``mechanics``: those modules, or their
-    kernels' interpreted twins (``rodsim.methods.compiled.Interpreted``).
+    static shapes join the basis. ``kinematics``, ``mechanics``: those kernel modules, as
+    ``chain.kernels.kernel_modules`` gives them (compiled, ahead of time or interpreted).
     """
     theta, tree_modes = _joint_space(chain)
     position, frame, base, joint, rotation, coefficient = _rest_state(chain, theta, tree_modes,

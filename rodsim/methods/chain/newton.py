@@ -107,22 +107,9 @@ def newton_matrix(parent, start, end, load_end, length, theta_modes, tree_edges,
 
 # -- the step ---------------------------------------------------------------------------------
 # settings (float64): dt-independent constants of the step, in this order.
-SETTINGS = ("alpha_m", "alpha_f", "beta", "gamma", "mass_damping", "stiffness_damping",
-            "tolerance", "refresh", "max_turn")
-
-
-def workspace(node_count: int, edge_count: int, mode_count: int) -> tuple:
-    """The scratch arrays of ``chain_steps`` (float64; ``_views`` names their rows): 12
-    (M,) vectors, 7 (N, 3) node arrays, 4 (E, 3, 3) frames, 5 (E, 3) edge vectors, the
-    (E, 5) rotation coefficients and 3 (E, 2, 3) section-axis arrays."""
-    return (np.empty((12, mode_count)), np.empty((7, node_count, 3)),
-            np.empty((4, edge_count, 3, 3)), np.empty((5, edge_count, 3)),
-            np.empty((edge_count, 5)), np.empty((3, edge_count, 2, 3)))
-
-
 @kernel
 def _views(work):
-    """The work arrays of a step, rows of ``workspace``'s arrays (views, no reshape: its
+    """The work arrays of a step, rows of ``layout.workspace``'s arrays (views, no reshape: its
     error path alone took seconds to compile): (the tuple ``_residual`` fills, update
     (M,), accepted (M,), frame1 (E, 3, 3), the (M,) scratch of the Broyden updates: last
     residual, change of a1, change of the residual, two products)."""
@@ -273,7 +260,7 @@ def _step(structure, q, v, a, dt, settings, iterations, node_force, node_torque,
     ``node_force`` (N, 3) N, moments ``node_torque`` (N, 3) N m, follower loads
     ``follower`` (N, 6) in the node frames (``turning_loads``: any follower load or
     moment, whose work is taken at the alpha point). ``structure``: the chain and basis
-    arrays (``ChainStepper``); ``settings``: the constants named by ``SETTINGS``.
+    arrays (``ChainStepper``); ``settings``: the constants named by ``layout.SETTINGS``.
 
     Newton iterations on a1 from a1 = 2 a - a_before (the acceleration of the step before,
     when ``have_before``: 3.57 -> 3.46 residual evaluations a step on the paper rod) or
@@ -461,7 +448,7 @@ def _outputs(structure, nodes, q, rate, arrays, rotation_out, with_rotation):
 
 @kernel
 def frame_outputs(structure, nodes, q, rate, work, rotation_out, with_rotation):
-    """``_outputs`` at (q, rate) (M,) with ``workspace`` arrays ``work``: the kinetic
+    """``_outputs`` at (q, rate) (M,) with ``layout.workspace`` arrays ``work``: the kinetic
     energy (J), and the node rotations (N, 3) into rotation_out when ``with_rotation``."""
     return _outputs(structure, nodes, q, rate, _views(work)[0], rotation_out, with_rotation)
 
@@ -478,7 +465,7 @@ def chain_steps(structure, q, v, a, dt, settings, iterations, node_force, node_t
     step starts from (q, v, a) with ``inverse_in``/``have_inverse`` and
     ``position0``/``have_position0`` and ``a_before``/``have_before`` and uses both
     predictors when ``jump_first``; the later ones carry the inverse matrices (held once
-    the first is built), positions and accelerations. ``work``: from ``workspace``.
+    the first is built), positions and accelerations. ``work``: from ``layout.workspace``.
 
     Writes, for step i: states[i] (3, M) (q1, v1, a1), inverses[i] (T, m_max, m_max),
     have_inverses[i] (whether a matrix is held after it), positions[i] (N, 3) at q1,

@@ -68,9 +68,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from rodsim.methods.base import State
-from rodsim.methods.chain import newton
+from rodsim.methods.chain import layout
 from rodsim.methods.chain.basis import chain_modes
-from rodsim.methods.chain.kernels import choose_kernels, kernel_modules
+from rodsim.methods.chain.kernels import ahead_ready, choose_kernels, kernel_modules
 from rodsim.methods.chain.structure import METHOD, build_chain, refuse
 
 REFRESH = 0.1  # renew the Newton matrix when an iteration shrinks the residual less than
@@ -157,6 +157,8 @@ class ChainStepper:
                                           else mode_count)
         # The kernels: compiled, or their interpreted twins (the same arithmetic,
         # ``rodsim.methods.compiled``) while numba's cache lacks them (``kernels.py``).
+        if kernels == "ahead" and not ahead_ready():
+            kernels = None  # (a resumed run) every kind gives the same result bit for bit
         self.kernels = kernels or choose_kernels(
             chain, (3 * chain.edge_count if count is None else count) + len(patterns), steps)
         self._kinematics, self._mechanics, self._newton = kernel_modules(self.kernels)
@@ -190,7 +192,7 @@ class ChainStepper:
                            chain.relative, chain.rest_frame, basis.theta, chain.tree_edges,
                            basis.tree_modes, basis.eigenvalue, chain.edge_mass,
                            chain.section_inertia, chain.rest_position)
-        self._work = newton.workspace(chain.node_count, chain.edge_count, self.mode_count)
+        self._work = layout.workspace(chain.node_count, chain.edge_count, self.mode_count)
         width = basis.theta.shape[2]
         # Stand-ins of the same types for an absent matrix and positions (one compiled step).
         self._no_matrix = np.zeros((chain.tree_count, width, width))
@@ -206,7 +208,7 @@ class ChainStepper:
                   "stiffness_damping": self.damping.stiffness,
                   "tolerance": self.solver.tolerance, "refresh": self.refresh,
                   "max_turn": self.max_turn}
-        self.settings = np.array([values[name] for name in newton.SETTINGS])
+        self.settings = np.array([values[name] for name in layout.SETTINGS])
         self._steady_loads = forcing.steady  # the loads are then computed once
 
     # -- loads ----------------------------------------------------------------------------------

@@ -1,6 +1,7 @@
 """``python -m rodsim.methods.chain.warm``: compile every ``modal_chain`` kernel a run calls
 into numba's cache, on a 4-node rod (the argument types, and so the compiled code, are
-those of any run). ``rodsim.methods.chain.kernels`` starts it in the background when a
+those of any run), then build the ahead-of-time module from them
+(``rodsim.methods.ahead``). ``rodsim.methods.chain.kernels`` starts it in the background when a
 run finds the cache without them; ``make setup`` may too. Prints the time it took.
 """
 
@@ -57,5 +58,17 @@ def warm() -> float:
     return time.perf_counter() - started
 
 
+def main() -> None:
+    """Compile (or load) the kernels, then build the ahead-of-time module from them."""
+    from rodsim.methods.chain.kernels import build_ahead
+
+    print(f"modal_chain kernels ready in {warm():.1f} s", flush=True)
+    started = time.perf_counter()
+    path = build_ahead()
+    took = time.perf_counter() - started
+    print(f"modal_chain's ahead-of-time module {path} built in {took:.1f} s" if path
+          else f"modal_chain's ahead-of-time module failed to build ({took:.1f} s)")
+
+
 if __name__ == "__main__":
-    print(f"modal_chain kernels ready in {warm():.1f} s")
+    main()
