@@ -331,3 +331,33 @@ def test_numpy_step_equals_the_compiled_step(tmp_path, paper, method):
     # guesses; the amplitudes then agree far below that.
     np.testing.assert_allclose(plain.state.q, compiled.state.q, rtol=0,
                                atol=1e-9 * np.abs(compiled.state.q).max())
+
+
+def test_rotations_made_inside_the_compiled_step_are_psi_q(tmp_path, paper):
+    """Stored every step, a frame's rotations come from the compiled step's last force
+    evaluation (``WarpingStepper.plan_output``), not from a pass of their own: they equal
+    the definition w = Psi q at the frame's amplitudes, frame by frame."""
+    from rodsim.methods import compiled as compiled_module
+
+    if not compiled_module.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    graph, basis = paper
+    path = tmp_path / "scenario.yaml"
+    path.write_text(_scene("modal_warping", "{gravity: [0, -19.6, 0]}", duration=1.0))
+    scenario = load_scenario(path)
+    stepper = make_stepper(scenario.method, build_model(scenario, graph, basis),
+                           kernels="numba")
+    states, frames = [], []
+    step = stepper.step
+    stepper.step = lambda state: states.append(step(state)) or states[-1]
+    result = simulate(stepper, stepper.initial_state(initial_velocity(scenario, graph)),
+                      steps=scenario.time.steps, fields=("position", "rotation"),
+                      sink=frames.append)
+    assert stepper._cached_rotations[0] is result.state.q  # the step made them
+    psi = stepper._rotation_rows  # (3 N, m)
+    largest = np.abs(frames[-1].arrays["rotation"]).max()
+    assert largest > 0.3  # the rod turned far
+    # simulate takes one step before its clock starts (loading the kernels): not a frame
+    for state, frame in zip(states[1:], frames[1:], strict=True):
+        np.testing.assert_allclose(frame.arrays["rotation"], (psi @ state.q).reshape(-1, 3),
+                                   rtol=0, atol=1e-13 * largest)

@@ -80,7 +80,7 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
     for one LU solve and k dot products an iteration instead of a factorization."""
     (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
      coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-     positions, fuse, out) = arguments
+     positions, fuse, rotations, fuse_rotations, out) = arguments
     (q_hat, b0, value, jacobian, force, trial, residual, active, placed, empty, scratch,
      factors, pivot, history, history_norm, history_count, renewing, stalled, distance,
      component_evaluations) = work
@@ -99,10 +99,12 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
                 for k in range(component * m, component * m + m):
                     trial[k] = q_hat[k] + b0[k] * force[k]
         with_positions = fuse and iteration > 0
+        with_rotations = fuse_rotations and iteration > 0
         pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
                             coefficients, trial, rest, value, jacobian, True,
                             with_jacobian, positions, with_positions, q, empty, False,
-                            empty, False, active), first_block, last_block, scratch)
+                            rotations, with_rotations, active), first_block, last_block,
+                    scratch)
         evaluations += 1
         if with_jacobian:
             jacobians += 1
@@ -178,7 +180,9 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
 def _blocked_step(size, arguments):
     """One modal warping step. out (3, K) receives q1, v1 and the force. With ``fuse``
     (the force nodes are all the nodes) ``positions`` receive the positions at q1,
-    each component's from its last force evaluation where it converged there.
+    each component's from its last force evaluation where it converged there, and with
+    ``fuse_rotations`` too ``rotations`` the nodes' rotation vectors w = Psi q1 from the
+    same evaluations (a stored frame's rotations at no extra pass).
 
     Newton on r(f) = f - F(q^ + b0 f), one m x m block per component, each converged
     on its own (|r_c| <= tolerance |f_c|; later evaluations visit only the blocks of
@@ -192,12 +196,13 @@ def _blocked_step(size, arguments):
     component_evaluations (C,) receives each component's force evaluations.
     ``arguments``: (q, v, transition, load, data, node_index, lane_mode,
     lane_component, loads, torque, coefficients, fixed, guess, use_guess, implicit,
-    tolerance, iterations, rest, positions, fuse, components, out, local,
-    component_evaluations)."""
+    tolerance, iterations, rest, positions, fuse, rotations, fuse_rotations, components,
+    out, local, component_evaluations)."""
     numba.literally(size)
     (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
      coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
-     positions, fuse, components, out, local, component_evaluations) = arguments
+     positions, fuse, rotations, fuse_rotations, components, out, local,
+     component_evaluations) = arguments
     count = q.shape[0]
     m = data.shape[2]
     # Flags known at run time only: literal True/False would make numba compile
@@ -236,7 +241,7 @@ def _blocked_step(size, arguments):
                 np.zeros(components, dtype=np.int64), np.empty(components, dtype=np.bool_),
                 np.empty(components, dtype=np.bool_), np.empty(components),
                 component_evaluations)
-        step_arguments = arguments[:20] + (out,)
+        step_arguments = arguments[:22] + (out,)
         # Block by block (``local``) or all blocks as one group; one call site, so that
         # the inlined pass is compiled once.
         groups = data.shape[0] if local else 1
@@ -267,7 +272,8 @@ def _blocked_step(size, arguments):
         if missing.any():
             whole_pass(size, (data, node_index, lane_mode, lane_component, loads,
                                torque, coefficients, out[0], rest, value, jacobian, no,
-                               no, positions, yes, q, empty, no, empty, no, missing))
+                               no, positions, yes, q, empty, no, rotations,
+                               fuse_rotations, missing))
         written = True
     return evaluations, converged, written, jacobians
 

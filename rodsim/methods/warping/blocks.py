@@ -88,11 +88,13 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
                  coefficients: np.ndarray, fixed: np.ndarray, guess: np.ndarray | None,
                  implicit: bool, tolerance: float, iterations: int,
                  positions: np.ndarray | None, torque: bool | None = None,
-                 component_evaluations: np.ndarray | None = None) -> StepResult:
+                 component_evaluations: np.ndarray | None = None,
+                 rotations: np.ndarray | None = None) -> StepResult:
     """One compiled modal warping step over blocked modes (numba only).
 
     ``positions`` (n, 3): when given (the force nodes are all the nodes), it receives the
-    positions at the step's end from the last force evaluation. The Jacobian is taken
+    positions at the step's end from the last force evaluation, and ``rotations`` (n, 3),
+    given with them, the nodes' rotation vectors there. The Jacobian is taken
     at every step (carrying the Newton matrices across steps was measured to cost more
     evaluations than it saves: ``rodsim.methods.warping.stepper.WarpingStepper.step``). ``torque``:
     ``has_torque(loads)`` when known (found from ``loads`` otherwise).
@@ -110,6 +112,8 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
         modes.node_index, modes.lane_mode, modes.lane_component, loads,
         has_torque(loads) if torque is None else torque, coefficients, fixed,
         guess if use_guess else q, use_guess, implicit, tolerance, iterations, modes.rest,
-        positions if fuse else _NO_ROWS, fuse, modes.component_count, out, modes.local,
+        positions if fuse else _NO_ROWS, fuse,
+        rotations if fuse and rotations is not None else _NO_ROWS,
+        fuse and rotations is not None, modes.component_count, out, modes.local,
         component_evaluations))
     return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written)

@@ -46,13 +46,16 @@ def force_guess(state: State) -> np.ndarray | None:
 def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
                           coefficients: np.ndarray, fixed: np.ndarray,
                           positions: np.ndarray | None, order: np.ndarray | None = None,
-                          propagator=None, component_evaluations: np.ndarray | None = None):
+                          propagator=None, component_evaluations: np.ndarray | None = None,
+                          rotations: np.ndarray | None = None):
     """One compiled modal-warping step (``blocks.blocked_step``) of ``stepper``, with its
     bookkeeping: caches the positions the step wrote and counts force evaluations, Jacobians
-    and unconverged steps. ``torque``: ``layout.has_torque(loads)``, found once by the
-    stepper. ``order`` (K,): where ``modes`` hold the modes in another order, the mode of
-    the basis at each of their places, and ``propagator`` the stepper's in that order
-    (``component_evaluations`` is then in that order too). Returns (q, q_dot, force) at
+    and unconverged steps; ``rotations`` (with ``positions``) receive the nodes' rotation
+    vectors from the same evaluation, cached too. ``torque``:
+    ``layout.has_torque(loads)``, found once by the stepper. ``order`` (K,): where
+    ``modes`` hold the modes in another order, the mode of the basis at each of their
+    places, and ``propagator`` the stepper's in that order (``component_evaluations`` is
+    then in that order too). Returns (q, q_dot, force) at
     the step's end, in the basis's order."""
     from rodsim.methods.warping.blocks import blocked_step
 
@@ -66,11 +69,13 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
         coefficients=coefficients, fixed=fixed, guess=guess,
         implicit=stepper.implicit, tolerance=solver.tolerance,
         iterations=solver.iterations, positions=positions, torque=torque,
-        component_evaluations=component_evaluations)
+        component_evaluations=component_evaluations, rotations=rotations)
     q1, v1, force = result.q, result.v, result.force
     if order is not None:
         q1, v1, force = (_unpermuted(values, order) for values in (q1, v1, force))
     stepper._cached = (q1, positions) if result.positions_written else (None, None)
+    stepper._cached_rotations = ((q1, rotations) if result.positions_written
+                                 and rotations is not None else (None, None))
     stepper.iteration_count += result.evaluations if stepper.implicit else 0
     stepper.jacobian_count += result.jacobians
     stepper.unconverged_steps += not result.converged
@@ -123,6 +128,8 @@ class WarpingStepper(LinearModalStepper):
         self._identity = np.eye(m)
         self._blocks = self._force_blocks = self._block_loads = None
         self._cached = (None, None)  # (q, positions) of the last fused step
+        self._cached_rotations = (None, None)  # (q, rotations) of it, when frames store them
+        self._fuse_rotations = False  # the step makes the rotations too (``plan_output``)
         self._turns = None  # vectorized.NodeTurns at the last step's end (numpy kernels)
         self.jacobian_count = 0
         # Row views for the vectorized kernels: (3 n, m) and (6 n, m), the world loads'
@@ -161,9 +168,11 @@ class WarpingStepper(LinearModalStepper):
             # Jacobian, no faster; as a plain chord 6.1 against 2.9 at 1e-10).
             fused = self._fused and self.implicit
             positions = np.empty_like(self.rest) if fused else None
+            rotations = np.empty_like(self.rest) if fused and self._fuse_rotations else None
             q1, v1, force = compiled_warping_step(
                 self, state, modes=self._force_blocks, loads=self._block_loads,
-                torque=self._torque, coefficients=world_c, fixed=fixed, positions=positions)
+                torque=self._torque, coefficients=world_c, fixed=fixed, positions=positions,
+                rotations=rotations)
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
@@ -236,11 +245,20 @@ class WarpingStepper(LinearModalStepper):
         """(N, 3) R(w) U q': the local velocities turned into the world (paper eq. 10)."""
         return self.positions_and_velocities(state, with_velocity=True)[1]
 
+    def plan_output(self, *, every: int, rotations: bool, energy: bool) -> None:
+        """``simulate`` says what it stores: rotations every step are then made by the
+        compiled step's last force evaluation, beside the positions (blub_fish: a frame's
+        rotations cost 0.3-1 ms as Psi q, about nothing so)."""
+        self._fuse_rotations = every == 1 and rotations
+
     def rotations(self, state: State) -> np.ndarray:
         """(N, 3) rotation vectors w = Psi q of the node frames, rad."""
         turns = self._turns
         if turns is not None and turns.q is state.q:
             return turns.w
+        cached_q, cached = self._cached_rotations
+        if cached_q is state.q:
+            return cached
         return super().rotations(state)
 
     def positions_and_velocities(self, state: State, *, with_velocity: bool):
