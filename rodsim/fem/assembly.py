@@ -188,6 +188,64 @@ def assemble(graph: RodGraph, *, pattern: BlockPattern | None = None
     return matrices["stiffness"], matrices["mass"]
 
 
+def strain_operator(graph: RodGraph) -> sp.csr_matrix:
+    """G (6E, 6N), the square root of the stiffness: K = G^T G, K as ``assemble``'s.
+
+    Row 6e + r of G is a weighted strain of edge e in its local axes: r = 0 stretch
+    sqrt(E A / L) x.(u_1 - u_0); r = 1 twist sqrt(G J / L) x.(psi_1 - psi_0); r = 2, 3
+    bending in the x-y plane and r = 4, 5 in the x-z plane. The Hermite element's bending
+    energy is (E I / L) (4 t_0^2 + 4 t_0 t_1 + 4 t_1^2) in the end rotations relative to
+    the chord, t_a = z.psi_a - y.(u_1 - u_0) / L in the x-y plane (t_a = y.psi_a +
+    z.(u_1 - u_0) / L in x-z, where psi_y = -du_z/dx), so its two rows are sqrt(E I / L)
+    (2 t_0 + t_1) and sqrt(3 E I / L) t_1 (the Cholesky factor of [[4, 2], [2, 4]]).
+
+    A Rayleigh quotient |G phi|^2 / phi^T M phi is accurate to ~eps sqrt(lambda
+    lambda_max), where phi^T (K phi) with the assembled K is accurate only to ~eps
+    lambda_max: the eigen-solver refines with G the modes of models whose spectrum spans
+    more than double precision (``rodsim.modal.eigen``).
+    """
+    import scipy.sparse as sp
+
+    scalars = template_scalars(graph, ("stiffness",))["stiffness"]  # validates the edges
+    length = graph.edge_length
+    first = graph.edge_nodes[:, 0].astype(np.int64)
+    second = graph.edge_nodes[:, 1].astype(np.int64)
+    axis_x, axis_y, axis_z = (graph.edge_frame[:, k] for k in range(3))
+    row0 = DOF_PER_NODE * np.arange(graph.edge_count)
+    rows, cols, vals = [], [], []
+
+    def add(row: np.ndarray, node: np.ndarray, offset: int, axis: np.ndarray,
+            weight: np.ndarray) -> None:  # row += weight * axis . dof[node, offset:offset+3]
+        for k in range(3):
+            rows.append(row)
+            cols.append(DOF_PER_NODE * node + offset + k)
+            vals.append(weight * axis[:, k])
+
+    stretch = np.sqrt(scalars[:, 0])
+    add(row0, second, 0, axis_x, stretch)
+    add(row0, first, 0, axis_x, -stretch)
+    twist = np.sqrt(scalars[:, 1])
+    add(row0 + 1, second, 3, axis_x, twist)
+    add(row0 + 1, first, 3, axis_x, -twist)
+    # scalars[:, 4] and [:, 7] are E I_z / L and E I_y / L: (rotation axis, chord
+    # direction, sign of the chord term) per plane.
+    for plane, (rotation, chord, sign, bending) in enumerate(
+            ((axis_z, axis_y, -1.0, scalars[:, 4]), (axis_y, axis_z, 1.0, scalars[:, 7]))):
+        root = np.sqrt(bending)
+        row = row0 + 2 + 2 * plane
+        add(row, first, 3, rotation, 2.0 * root)  # 2 t_0 + t_1
+        add(row, second, 3, rotation, root)
+        add(row, second, 0, chord, 3.0 * sign * root / length)
+        add(row, first, 0, chord, -3.0 * sign * root / length)
+        root3 = np.sqrt(3.0) * root  # sqrt(3) t_1
+        add(row + 1, second, 3, rotation, root3)
+        add(row + 1, second, 0, chord, sign * root3 / length)
+        add(row + 1, first, 0, chord, -sign * root3 / length)
+    shape = (DOF_PER_NODE * graph.edge_count, DOF_PER_NODE * graph.node_count)
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=shape)
+
+
 class ElementMass:
     """The consistent mass M (6N, 6N) of ``graph`` as an operator: ``M @ x`` for x (6N,) or
     (6N, k) sums the edges' 6 x 6 node blocks (``elements.world_blocks``), the same

@@ -82,8 +82,8 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         from rodsim.modal.components import compute_component_modes
 
         return compute_component_modes(graph, modes_config, progress=progress)
-    from rodsim.fem.assembly import assemble, fixed_dof_mask
-    from rodsim.modal.eigen import NotPositiveDefinite, lowest_eigenpairs
+    from rodsim.fem.assembly import assemble, fixed_dof_mask, strain_operator
+    from rodsim.modal.eigen import NotPositiveDefinite, PrecisionLimit, lowest_eigenpairs
 
     def tell(stage: str, done: int = 0) -> None:
         if progress is not None:
@@ -129,10 +129,14 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         try:
             # overflow is reported below, as one line, instead of as numpy warnings
             with np.errstate(over="ignore", invalid="ignore"):
-                result = lowest_eigenpairs(stiffness_free, mass_free, request, shift=shift,
-                                           zero_tolerance=zero_tolerance,
-                                           backend=modes_config.solver, on_solve=on_solve)
+                result = lowest_eigenpairs(
+                    stiffness_free, mass_free, request, shift=shift,
+                    zero_tolerance=zero_tolerance, backend=modes_config.solver,
+                    on_solve=on_solve, strain=lambda: strain_operator(graph).tocsc()[:, free],
+                    rigid_count=rigid_count)
             break
+        except PrecisionLimit as error:
+            raise InputError(_precision_message(graph, source, error, rigid_count)) from None
         except NotPositiveDefinite:
             # A mechanism, or rounding made K's null space slightly indefinite: shift more.
             shift = 100.0 * shift if shift else -SHIFT_FRACTION * scale
@@ -143,6 +147,7 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
                               f"{shift:.3g}; the stiffness matrix is indefinite")
 
     values, vectors = result.eigenvalue, result.vector
+    zero_tolerance = result.zero_tolerance  # rescaled where the solve was refined
     if not (np.isfinite(values).all() and np.isfinite(result.residual).all()):
         raise InputError(f"{source}: material: the eigen-solve overflowed (eigenvalues up to "
                          f"{np.nanmax(np.abs(values)):.3g} 1/s^2); the moduli, density or "
@@ -185,3 +190,23 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         expected_rigid_count=rigid_count, zero_mode_count=zero_count,
         mechanism_count=mechanisms, dropped_count=dropped, warnings=tuple(warnings))
     return basis, report
+
+
+def _precision_message(graph: RodGraph, source: str, error: ArithmeticError,
+                       rigid_count: int) -> str:
+    """One line: the model's spectrum is too wide to solve, and how to narrow it. Bending
+    spreads it as (L / h)^4, so elements (spread / limit)^(1/4) times longer fit."""
+    from rodsim.modal.eigen import EPS, REFINE_SPREAD
+
+    spread = getattr(error, "spread", math.inf)
+    shortest = float(graph.edge_length.min())
+    size = max(graph.section.dimensions.values())
+    # refinement resolves spreads up to ~1e21 (without rigid modes); plain Lanczos 1e12
+    limit = REFINE_SPREAD / EPS if rigid_count else 1e21
+    longer = shortest * (spread / limit) ** 0.25 if math.isfinite(spread) else math.nan
+    fix = (f"fix a node of every free part, or use fewer nodes (elements of at least "
+           f"{longer:.2g} m)" if rigid_count else
+           f"use fewer nodes (elements of at least {longer:.2g} m)")
+    return (f"{source}: the modes cannot be solved in double precision: the spectrum spans "
+            f"{spread:.2g} (lambda_max / lambda_1; elements down to {shortest:.2g} m against a "
+            f"{size:.2g} m section) and {error}; {fix}")
