@@ -146,3 +146,31 @@ def test_zero_length_edge_is_an_input_error():
     bad = RodGraph(position, edge_nodes, graph.edge_frame, SECTION, MATERIAL)
     with pytest.raises(InputError, match="zero length"):
         assemble(bad)
+
+
+def test_strain_operator_is_the_stiffness_square_root():
+    # K = G^T G on a random 3-D graph with rectangular sections (I_y != I_z) and arbitrary
+    # frames: the refinement of ill-conditioned modes relies on it.
+    from rodsim.config.structure import MaterialConfig, SectionConfig
+    from rodsim.fem.assembly import assemble, strain_operator
+    from rodsim.geometry.graph import RodGraph
+
+    rng = np.random.default_rng(1)
+    position = rng.standard_normal((30, 3)) * 0.05
+    edges = np.array([[i, j] for i in range(30) for j in range(i + 1, 30) if rng.random() < 0.1])
+    frames = []
+    for first, second in edges:
+        x = position[second] - position[first]
+        x /= np.linalg.norm(x)
+        t = rng.standard_normal(3)
+        y = t - (t @ x) * x
+        y /= np.linalg.norm(y)
+        frames.append([x, y, np.cross(x, y)])
+    graph = RodGraph(position, edges, np.array(frames),
+                     SectionConfig("rectangle", {"width": 0.004, "height": 0.002}),
+                     MaterialConfig(density=1100.0, youngs_modulus=11.0e6,
+                                    shear_modulus=11.0e6 / 3))
+    stiffness, _ = assemble(graph)
+    strain = strain_operator(graph)
+    assert strain.shape == (6 * len(edges), 6 * 30)
+    assert abs(strain.T @ strain - stiffness).max() < 1e-14 * abs(stiffness).max()

@@ -220,6 +220,32 @@ def test_mechanism_is_reported():
     assert np.all(families(basis.shape) == 3)
 
 
+def test_rod_of_10000_nodes_matches_euler_bernoulli_within_0p1_percent():
+    # Elements of 20 um against a 4 mm section: lambda_max / lambda_1 ~ 3e17, past 1 / eps.
+    # The assembled K alone gave a first frequency 32% off, residuals ~1 and every mode
+    # flagged as a mechanism; refined with K = G^T G the modes are exact to ~1e-9. (Shear
+    # and rotary inertia are not in the element, so beam theory is the model's limit.)
+    basis, report = compute_modes(rod(9999), ModesConfig(count=6))
+    found, exact = by_family(basis), analytic()
+    for name in ("bend_y", "bend_z"):
+        np.testing.assert_allclose(found[name][:3], exact[name][:3], rtol=1e-3)
+        np.testing.assert_allclose(found[name][:3], exact[name][:3], rtol=1e-6)
+    assert report.residual.max() < 1e-6
+    assert report.zero_mode_count == 0 and report.warnings == ()
+    from rodsim.fem.assembly import assemble
+
+    _, mass = assemble(rod(9999))
+    gram = basis.matrix.T @ (mass @ basis.matrix)
+    np.testing.assert_allclose(gram, np.eye(basis.mode_count), atol=1e-9)
+
+
+def test_free_rod_too_fine_for_double_precision_is_refused():
+    # Free: its rigid modes need a shift far above lambda_1, so it cannot be refined.
+    with pytest.raises(InputError, match=r"cannot be solved in double precision.*fix a node"
+                                         r".*use fewer nodes \(elements of at least"):
+        compute_modes(rod(4000, clamped=False), ModesConfig(count=8), source="fine.yaml")
+
+
 def test_partial_constraints_leave_the_right_rigid_motions():
     graph = rod(20, clamped=False)
     cases = {"position": 3, "rotation": 3}  # one node: rotations, resp. translations stay

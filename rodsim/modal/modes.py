@@ -13,6 +13,14 @@ K_ii / M_ii (about the highest eigenvalue). Rounding leaves K's rigid null space
 ~1e-15 lambda_scale, so |lambda| <= 1e-13 lambda_scale counts as zero. A structure
 without rigid motions is solved with shift 0 (K itself is factorized); one with rigid
 motions with shift -1e-12 lambda_scale, which keeps K - sigma M positive definite.
+
+Spectra past double precision. lambda_scale / lambda_1 grows as (L / h)^4 along a rod
+(3e17 for the paper rod at 10,000 nodes, elements 20 um against its 4 mm section): then
+lambda_1 itself lies below the assembled K's rounding and the 1e-13 lambda_scale
+threshold. ``lowest_eigenpairs`` refines such solves with the stiffness's square root
+(``rodsim.fem.assembly.strain_operator``) and rescales the zero threshold to its
+rounding; a model it cannot refine (free parts, whose shift is far above lambda_1, or a
+spread past ~1e21) is refused with an ``InputError`` naming the element length to use.
 """
 
 from __future__ import annotations
@@ -37,7 +45,7 @@ from rodsim.modal.basis import (
 
 # Bump when a change to the element, assembly or solver changes the modes computed from
 # the same inputs, so that cached modes files are recomputed.
-ALGORITHM_VERSION = 1
+ALGORITHM_VERSION = 2  # 2: refinement with K = G^T G of spectra past double precision
 
 
 def modes_inputs(graph: RodGraph, modes_config: ModesConfig) -> dict:
