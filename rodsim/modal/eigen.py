@@ -17,7 +17,7 @@ residuals below are computed in these unit-free coordinates.
 
 Spectra wider than double precision. The assembled K is accurate to ~eps lambda_max
 (rounding of its entries and of its factor), so lambda_1 is accurate only to about
-1e-5 eps lambda_max / lambda_1 relative: for an Euler-Bernoulli rod lambda_max / lambda_1
+1e-2 eps lambda_max / lambda_1 relative: for an Euler-Bernoulli rod lambda_max / lambda_1
 grows as (L / h)^4, and at 10,000 nodes on the paper rod (elements 20 um, the section
 4 mm) it is 3e17, past 1 / eps: Lanczos then returns a first frequency 32% off. Given the
 stiffness's square root G (K = G^T G, ``rodsim.fem.assembly.strain_operator``), such
@@ -57,8 +57,9 @@ PIVOT_TIE = 1e-6  # row norms within this relative gap count as tied: lowest DOF
 DENSE_SIZE = 400  # up to this many DOFs a dense generalized eigh is faster than Lanczos
 EPS = float(np.finfo(np.float64).eps)
 # Refine with K = G^T G where eps lambda_scale / lambda_ref exceeds this: the assembled K then
-# limits lambda_1's relative accuracy to about 1e-5 times that ratio (measured on the
-# clamped paper rod: 6e-6 at a ratio of 0.5, 500 elements; 0.32 at 1.1e3, 10,000 elements).
+# limits lambda_1's relative accuracy to about 2e-3..1e-2 times that ratio (measured on the
+# clamped paper rod: 1.6e-5 at 7e-3, 1,000 elements; 1.2e-3 at 0.12, 2,000; 0.32 at 1.1e2,
+# 10,000). cgal_dino (8e-4) and cgal_diplodocus (4e-3) stay below it, unrefined.
 REFINE_SPREAD = 1e-2
 REFINE_MAX_ITERATIONS = 60  # subspace iterations (a 10,000-node rod settles in about 6)
 SOLVE_MAX_ITERATIONS = 100  # preconditioned CG steps per solve (about 5 at 10,000 nodes)
