@@ -13,6 +13,14 @@ K_ii / M_ii (about the highest eigenvalue). Rounding leaves K's rigid null space
 ~1e-15 lambda_scale, so |lambda| <= 1e-13 lambda_scale counts as zero. A structure
 without rigid motions is solved with shift 0 (K itself is factorized); one with rigid
 motions with shift -1e-12 lambda_scale, which keeps K - sigma M positive definite.
+
+Spectra past double precision. lambda_scale / lambda_1 grows as (L / h)^4 along a rod
+(3e17 for the paper rod at 10,000 nodes, elements 20 um against its 4 mm section): then
+lambda_1 itself lies below the assembled K's rounding and the 1e-13 lambda_scale
+threshold. ``lowest_eigenpairs`` refines such solves with the stiffness's square root
+(``rodsim.fem.assembly.strain_operator``) and rescales the zero threshold to its
+rounding; a model it cannot refine (free parts, whose shift is far above lambda_1, or a
+spread past ~1e21) is refused with an ``InputError`` naming the element length to use.
 """
 
 from __future__ import annotations
@@ -37,7 +45,7 @@ from rodsim.modal.basis import (
 
 # Bump when a change to the element, assembly or solver changes the modes computed from
 # the same inputs, so that cached modes files are recomputed.
-ALGORITHM_VERSION = 1
+ALGORITHM_VERSION = 2  # 2: refinement with K = G^T G of spectra past double precision
 
 
 def modes_inputs(graph: RodGraph, modes_config: ModesConfig) -> dict:
@@ -82,8 +90,8 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         from rodsim.modal.components import compute_component_modes
 
         return compute_component_modes(graph, modes_config, progress=progress)
-    from rodsim.fem.assembly import assemble, fixed_dof_mask
-    from rodsim.modal.eigen import NotPositiveDefinite, lowest_eigenpairs
+    from rodsim.fem.assembly import assemble, fixed_dof_mask, strain_operator
+    from rodsim.modal.eigen import NotPositiveDefinite, PrecisionLimit, lowest_eigenpairs
 
     def tell(stage: str, done: int = 0) -> None:
         if progress is not None:
@@ -129,10 +137,14 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         try:
             # overflow is reported below, as one line, instead of as numpy warnings
             with np.errstate(over="ignore", invalid="ignore"):
-                result = lowest_eigenpairs(stiffness_free, mass_free, request, shift=shift,
-                                           zero_tolerance=zero_tolerance,
-                                           backend=modes_config.solver, on_solve=on_solve)
+                result = lowest_eigenpairs(
+                    stiffness_free, mass_free, request, shift=shift,
+                    zero_tolerance=zero_tolerance, backend=modes_config.solver,
+                    on_solve=on_solve, strain=lambda: strain_operator(graph).tocsc()[:, free],
+                    rigid_count=rigid_count)
             break
+        except PrecisionLimit as error:
+            raise InputError(_precision_message(graph, source, error, rigid_count)) from None
         except NotPositiveDefinite:
             # A mechanism, or rounding made K's null space slightly indefinite: shift more.
             shift = 100.0 * shift if shift else -SHIFT_FRACTION * scale
@@ -143,6 +155,7 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
                               f"{shift:.3g}; the stiffness matrix is indefinite")
 
     values, vectors = result.eigenvalue, result.vector
+    zero_tolerance = result.zero_tolerance  # rescaled where the solve was refined
     if not (np.isfinite(values).all() and np.isfinite(result.residual).all()):
         raise InputError(f"{source}: material: the eigen-solve overflowed (eigenvalues up to "
                          f"{np.nanmax(np.abs(values)):.3g} 1/s^2); the moduli, density or "
@@ -185,3 +198,23 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
         expected_rigid_count=rigid_count, zero_mode_count=zero_count,
         mechanism_count=mechanisms, dropped_count=dropped, warnings=tuple(warnings))
     return basis, report
+
+
+def _precision_message(graph: RodGraph, source: str, error: ArithmeticError,
+                       rigid_count: int) -> str:
+    """One line: the model's spectrum is too wide to solve, and how to narrow it. Bending
+    spreads it as (L / h)^4, so elements (spread / limit)^(1/4) times longer fit."""
+    from rodsim.modal.eigen import EPS, REFINE_SPREAD
+
+    spread = getattr(error, "spread", math.inf)
+    shortest = float(graph.edge_length.min())
+    size = max(graph.section.dimensions.values())
+    # refinement resolves spreads up to ~1e21 (without rigid modes); plain Lanczos 1e12
+    limit = REFINE_SPREAD / EPS if rigid_count else 1e21
+    longer = shortest * (spread / limit) ** 0.25 if math.isfinite(spread) else math.nan
+    fix = (f"fix a node of every free part, or use fewer nodes (elements of at least "
+           f"{longer:.2g} m)" if rigid_count else
+           f"use fewer nodes (elements of at least {longer:.2g} m)")
+    return (f"{source}: the modes cannot be solved in double precision: the spectrum spans "
+            f"{spread:.2g} (lambda_max / lambda_1; elements down to {shortest:.2g} m against a "
+            f"{size:.2g} m section) and {error}; {fix}")
