@@ -91,7 +91,8 @@ def compute_modes(graph: RodGraph, modes_config: ModesConfig, *,
 
         return compute_component_modes(graph, modes_config, progress=progress)
     from rodsim.fem.assembly import assemble, fixed_dof_mask, strain_operator
-    from rodsim.modal.eigen import NotPositiveDefinite, PrecisionLimit, lowest_eigenpairs
+    from rodsim.modal.eigen import NotPositiveDefinite, lowest_eigenpairs
+    from rodsim.modal.refine import PrecisionLimit
 
     def tell(stage: str, done: int = 0) -> None:
         if progress is not None:
@@ -204,7 +205,7 @@ def _precision_message(graph: RodGraph, source: str, error: ArithmeticError,
                        rigid_count: int) -> str:
     """One line: the model's spectrum is too wide to solve, and how to narrow it. Bending
     spreads it as (L / h)^4, so elements (spread / limit)^(1/4) times longer fit."""
-    from rodsim.modal.eigen import EPS, REFINE_SPREAD
+    from rodsim.modal.refine import EPS, REFINE_SPREAD
 
     spread = getattr(error, "spread", math.inf)
     shortest = float(graph.edge_length.min())
