@@ -19,4 +19,7 @@ Independent of the modal code (never imports ``rodsim.modal.modes``, ``rodsim.me
   boundary-value solve on the symmetric half.
 - ``catenary``: a cable between two pinned supports, inextensible or elastic (Irvine's
   elastic catenary), in closed form up to two 1-D root finds.
+- ``rotating_beam``: a cantilever clamped to a hub spinning about an axis normal to it,
+  its flapwise and lagwise bending frequencies (centrifugal stiffening) and Southwell
+  coefficients, by Rayleigh-Ritz.
 """
