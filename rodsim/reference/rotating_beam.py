@@ -29,8 +29,9 @@ the shifted Legendre polynomial P_k(2 xi - 1), k = 0..n-1, integrated twice from
 clamp (so w(0) = w'(0) = 0; the free-end conditions are natural). Their bending matrix
 int w_j'' w_k'' = delta_jk / (2 k + 1) is diagonal, the mass and geometric matrices are
 integrated exactly by Gauss-Legendre quadrature (polynomial integrands), and the
-generalized eigenproblem (B + nu^2 G [- nu^2 M]) a = lambda^2 M a gives upper bounds that
-converge exponentially in n (to round-off by n ~ 12 for the first modes). Since the
+generalized eigenproblem (B + nu^2 G [- nu^2 M]) a = lambda^2 M a (solved the other way
+round, for 1 / lambda^2: M is ill conditioned) gives upper bounds that converge
+exponentially in n (to round-off by n ~ 12 for the first modes). Since the
 lagwise operator is the flapwise one less nu^2 M, lagwise lambda^2 = flapwise lambda^2 -
 nu^2 exactly, mode by mode, with the same shapes.
 
@@ -43,8 +44,8 @@ spin the Southwell line overestimates omega_n^2 (the first mode, r = 0, in omega
 flapwise 0.03%, 0.30%, 1.42% and lagwise 0.04%, 0.55%, 4.85% at Omega = 0.5, 1 and 2
 omega_10); ``rotating_frequencies`` solves that spin exactly (to the Ritz convergence),
 which is what a simulation must match. For r = 0 the first flapwise K_1 = 1.1933364
-(lagwise 0.1933364), K_2 = 6.478225, K_3 = 17.859520, converged to 1e-9 from 8
-functions on. SI units: m, N m^2, kg/m, rad/s in; Hz out.
+(lagwise 0.1933364), K_2 = 6.478225, K_3 = 17.859520, converged to 1e-10 from 8, 10
+and 12 functions on. SI units: m, N m^2, kg/m, rad/s in; Hz out.
 """
 
 from __future__ import annotations
@@ -60,8 +61,8 @@ from rodsim.errors import InputError
 from rodsim.reference._checks import count, non_negative, positive
 
 MOTIONS = ("flapwise", "lagwise")
-# Ritz functions by default: the first three modes converge to round-off long before
-# (see tests/test_reference_rotating_beam.py) and the mass matrix is still well conditioned.
+# Ritz functions by default: the first three modes reach round-off from about 12 (see
+# tests/test_reference_rotating_beam.py); more only cost time (``_largest`` keeps them exact).
 DEFAULT_BASIS_SIZE = 16
 
 
