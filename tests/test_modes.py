@@ -71,10 +71,14 @@ def test_clamped_rod_matches_euler_bernoulli_torsion_and_axial_within_0p1_percen
     # Rounding floor for lambda_max / lambda_1 ~ 1e8 at 32 elements: ~1e-8.
     assert report.residual.max() < 1e-6
     assert report.expected_rigid_count == 0 and report.warnings == ()
-    # Mass normalization: Phi^T M Phi = I (checked on the assembled matrices).
+    _assert_mass_normalized(basis, rod(32))
+
+
+def _assert_mass_normalized(basis, graph):
+    """Phi^T M Phi = I, checked on the assembled matrices."""
     from rodsim.fem.assembly import assemble
 
-    _, mass = assemble(rod(32))
+    _, mass = assemble(graph)
     gram = basis.matrix.T @ (mass @ basis.matrix)
     np.testing.assert_allclose(gram, np.eye(basis.mode_count), atol=1e-9)
 
@@ -228,15 +232,10 @@ def test_rod_of_10000_nodes_matches_euler_bernoulli_within_0p1_percent():
     basis, report = compute_modes(rod(9999), ModesConfig(count=6))
     found, exact = by_family(basis), analytic()
     for name in ("bend_y", "bend_z"):
-        np.testing.assert_allclose(found[name][:3], exact[name][:3], rtol=1e-3)
         np.testing.assert_allclose(found[name][:3], exact[name][:3], rtol=1e-6)
     assert report.residual.max() < 1e-6
     assert report.zero_mode_count == 0 and report.warnings == ()
-    from rodsim.fem.assembly import assemble
-
-    _, mass = assemble(rod(9999))
-    gram = basis.matrix.T @ (mass @ basis.matrix)
-    np.testing.assert_allclose(gram, np.eye(basis.mode_count), atol=1e-9)
+    _assert_mass_normalized(basis, rod(9999))
 
 
 def test_free_rod_too_fine_for_double_precision_is_refused():
