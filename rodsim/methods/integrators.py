@@ -172,12 +172,15 @@ class NewmarkIntegrator:
 
 
 def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: np.ndarray,
-                       dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact step of q'' + (diag(c) + G) q' + diag(lambda) q = f with f held over the step.
+                       dt: float, stiffness: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """Exact step of q'' + (diag(c) + G) q' + (diag(lambda) + S) q = f, f held over the step.
 
     For modes coupled by a gyroscopic matrix G (m, m) (the Coriolis term of a rotating
-    support): returns ``transition`` (2m, 2m) acting on (q, v) and ``load`` (2m, m), from
-    one (3m, 3m) matrix exponential in the step's own time, as ``modal_propagator``.
+    support) and an added stiffness S (m, m) or None (its centrifugal and geometric
+    stiffness, ``rodsim.scene.spin_stiffness``): returns ``transition`` (2m, 2m) acting on
+    (q, v) and ``load`` (2m, m), from one (3m, 3m) matrix exponential in the step's own
+    time, as ``modal_propagator``.
     """
     from scipy.linalg import expm
 
@@ -185,6 +188,8 @@ def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: 
     system = np.zeros((3 * m, 3 * m))
     system[:m, m:2 * m] = np.eye(m)
     system[m:2 * m, :m] = -np.diag(eigenvalue) * dt**2
+    if stiffness is not None:
+        system[m:2 * m, :m] -= stiffness * dt**2
     system[m:2 * m, m:2 * m] = -(np.diag(np.broadcast_to(damping, (m,))) + gyroscopic) * dt
     system[m:2 * m, 2 * m:] = np.eye(m)
     exponential = expm(system)

@@ -54,10 +54,31 @@ class FullStepper:
         self.unconverged_steps = 0
         self.iteration_count = 0
         self._phi = modal_slices(model.basis)[0]
+        self.spin_stiffness = None  # the support's first-order stiffness: see ``_force``
+        if forcing.motion is not None and model.graph is not None:
+            from rodsim.scene.spin_stiffness import full_spin_stiffness
+            from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
-    def _force(self, t: float, v: np.ndarray) -> np.ndarray:
+            full = full_spin_stiffness(model.graph, model.mass,
+                                       forcing.world_values[-INERTIAL_PATTERN_COUNT:],
+                                       model.basis.fixed_dof)
+            if full is not None:  # stacked (12 n_free, n_free): one product a step
+                import scipy.sparse as sp
+
+                self.spin_stiffness = sp.vstack([matrix[free][:, free] for matrix in full],
+                                                format="csr")
+
+    def _force(self, t: float, v: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+        """The load at t; with a moving support its Coriolis force at velocity v and its
+        first-order stiffness's force -sum_k c_k (K_G,k - S_k) u at displacement u."""
         world_c, node_c = self.forcing.coefficients(t)
         force = world_c @ self.world_dense + node_c @ self.node_dense
+        if self.spin_stiffness is not None and u is not None:
+            from rodsim.scene.spin_stiffness import COUNT, FIRST
+            from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
+
+            inertial = world_c[world_c.size - INERTIAL_PATTERN_COUNT + FIRST:][:COUNT]
+            force = force - inertial @ (self.spin_stiffness @ u).reshape(COUNT, -1)
         omega = self.forcing.body_angular_velocity(t)
         if omega is not None:  # Coriolis -2 M (omega x v), with the velocity at step start
             full = np.zeros(self.node_count * DOF_PER_NODE)
@@ -71,13 +92,15 @@ class FullStepper:
     def initial_state(self, velocity: np.ndarray) -> State:
         v = velocity.ravel()[self.free].copy()
         u = np.zeros_like(v)
-        force = self._force(0.0, v)
+        force = self._force(0.0, v, u)
         return State(time=0.0, q=u, q_dot=v, force=force,
                      q_ddot=self.integrator.acceleration(u, v, force))
 
     def step(self, state: State) -> State:
-        t1 = state.time + self.dt
-        force = self._force(t1, state.q_dot)
+        t1, dt = state.time + self.dt, self.dt
+        # The support's stiffness at the displacement extrapolated to t1 (O(dt^3))
+        predicted = state.q + dt * state.q_dot + 0.5 * dt * dt * state.q_ddot
+        force = self._force(t1, state.q_dot, predicted)
         u1, v1, a1 = self.integrator.step(state.q, state.q_dot, state.q_ddot, state.force,
                                           force)
         work = state.work + 0.5 * float((state.force + force) @ (u1 - state.q))

@@ -20,6 +20,7 @@ import numpy as np
 
 from rodsim.methods.base import Model, State, modal_energy_scale, modal_slices
 from rodsim.methods.integrators import coupled_propagator, modal_propagator
+from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
 
 class LinearModalStepper:
@@ -52,11 +53,17 @@ class LinearModalStepper:
         self.world_modal = np.einsum("njm,pnj->pm", self.world_phi, forcing.world_values)
         self.node_modal = np.einsum("njm,pnj->pm", phi[forcing.node_nodes], forcing.node_values)
         self.coriolis = None
+        self.spin_stiffness = None  # (12, m, m): see ``_maps``
         self._maps_key = self._maps_value = None
         if forcing.motion is not None:
+            from rodsim.scene.spin_stiffness import spin_stiffness
             from rodsim.scene.supports import coriolis_matrices
 
             self.coriolis = coriolis_matrices(model.mass, basis.matrix)
+            if model.graph is not None:
+                patterns = forcing.world_values[-INERTIAL_PATTERN_COUNT:]
+                self.spin_stiffness = spin_stiffness(model.graph, model.mass, patterns,
+                                                     basis.matrix, basis.fixed_dof)
         a = self.propagator.transition
         self._a = (a[:, 0, 0].copy(), a[:, 0, 1].copy(), a[:, 1, 0].copy(), a[:, 1, 1].copy())
         self._b0 = self.propagator.load[:, 0].copy()
@@ -74,19 +81,40 @@ class LinearModalStepper:
     # -- stepping -----------------------------------------------------------------------------
     def _maps(self, t: float) -> tuple[np.ndarray, np.ndarray] | None:
         """With a moving support: the exact (transition (2m, 2m), load (2m, m)) of the modes
-        coupled by its Coriolis term 2 sum_j omega_j G_j q' at time t (cached while omega
-        stays put); None without one. Holding the Coriolis force over a step instead was
-        measured to pump energy into the paper helix."""
+        coupled by its Coriolis term 2 sum_j omega_j G_j q' and its first-order stiffness
+        ``spin_stiffness`` (the Euler and centrifugal loads' change with the displacement
+        and the geometric stiffness of their prestress, ``rodsim.scene.spin_stiffness``)
+        at time t, cached while the support's omega and alpha stay put; None without a
+        support. Holding the Coriolis force over a step instead was measured to pump energy
+        into the paper helix."""
         if self.coriolis is None:
             return None
-        omega = self.forcing.body_angular_velocity(t)
-        key = tuple(np.round(omega, 15))
+        key, omega, stiffness = self._spin(t)
         if self._maps_key != key:
             gyroscopic = 2.0 * np.tensordot(omega, self.coriolis, axes=1)
             self._maps_value = coupled_propagator(self.eigenvalue, self.propagator.damping,
-                                                  gyroscopic, self.dt)
+                                                  gyroscopic, self.dt, stiffness)
             self._maps_key = key
         return self._maps_value
+
+    def _spin(self, t: float):
+        """(cache key, body omega (3,), added modal stiffness (m, m) or None) at time t."""
+        pose = self.forcing.motion.state(t)
+        coefficients = pose.body_coefficients(np.zeros(3))
+        omega = pose.body_angular_velocity()
+        key = tuple(np.round(np.concatenate([omega, coefficients[3:]]), 15))
+        stiffness = None
+        if self.spin_stiffness is not None:
+            stiffness = np.tensordot(coefficients[3:], self.spin_stiffness, axes=1)
+        return key, omega, stiffness
+
+    def spin_work(self, state: State, q1: np.ndarray, t: float) -> float:
+        """The work of the added stiffness's force -S q over the step from ``state`` to
+        q1 (trapezoidal), so that ``work`` stays the work of every load on the modes."""
+        if self.spin_stiffness is None:
+            return 0.0
+        stiffness = self._spin(t)[2]
+        return -0.5 * float((stiffness @ (state.q + q1)) @ (q1 - state.q))
 
     def _free_motion(self, state: State, maps) -> tuple[np.ndarray, np.ndarray]:
         """(q^, v^): where the unloaded modes go in one step."""
@@ -117,6 +145,8 @@ class LinearModalStepper:
         else:
             q1, v1 = q_hat + maps[1][:force.size] @ force, v_hat + maps[1][force.size:] @ force
         work = state.work + float(force @ (q1 - state.q))
+        if maps is not None:
+            work += self.spin_work(state, q1, t_mid)
         return State(time=state.time + self.dt, q=q1, q_dot=v1, work=work, force=force)
 
     # -- what a state looks like --------------------------------------------------------------

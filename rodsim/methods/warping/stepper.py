@@ -33,6 +33,7 @@ import numpy as np
 from rodsim.methods import compiled
 from rodsim.methods.base import Model, State
 from rodsim.methods.linear_modal import LinearModalStepper
+from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 from rodsim.methods.warping import vectorized
 
 
@@ -140,6 +141,8 @@ class WarpingStepper(LinearModalStepper):
         self._load_rows = self.world_values.reshape(self.world_values.shape[0], 6 * world)
         self._fused = self.forcing.world_nodes.size == node_count and bool(
             np.array_equal(self.forcing.world_nodes, np.arange(node_count)))
+        if self.spin_stiffness is not None:
+            self.spin_stiffness = self.spin_stiffness + self._turned_rest_stiffness()
         if self.kernels == "numba":
             from rodsim.methods.warping.layout import block_loads, block_modes, has_torque
 
@@ -176,8 +179,28 @@ class WarpingStepper(LinearModalStepper):
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
+        if maps is not None:
+            work += self.spin_work(state, q1, t_mid)
         return State(time=state.time + self.dt, q=q1, q_dot=v1, work=work, force=force,
                      previous_force=state.force)
+
+    def _turned_rest_stiffness(self) -> np.ndarray:
+        """(12, m, m) J_k = d/dq Phi^T R(q)^T P_k at q = 0 for the support's Euler and
+        centrifugal patterns P_k on the rest shape: the stiffness that turning them into
+        the node frames already gives (for a blade, the T' w' of -(T w')'). The geometric
+        stiffness of ``spin_stiffness`` is the whole -(T w')', so J_k is added back to it
+        (the spin stiffness is K_G - S + J, the force -(K_G - S + J) q)."""
+        from rodsim.scene.spin_stiffness import COUNT, FIRST
+
+        m = self.eigenvalue.size
+        turns = vectorized.NodeTurns(self._world_psi_rows, np.zeros(m))
+        start = self.world_values.shape[0] - INERTIAL_PATTERN_COUNT + FIRST
+        out = np.empty((COUNT, m, m))
+        for k in range(COUNT):
+            loads = self.world_values[start + k].reshape(-1, 2, 3)
+            out[k] = vectorized.force(turns, self._world_rows, self.world_phi, self.world_psi,
+                                      loads, True)[1]
+        return out
 
     def _force(self, q, world_c, fixed, *, with_jacobian: bool):
         """(m,) modal force at amplitudes q and its Jacobian (or None)."""
