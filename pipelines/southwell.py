@@ -8,11 +8,10 @@ profile: the rod starts in rigid rotation, at rest in the support's frame, so no
 the kick excites bending). It gets a small kick: a body-frame velocity along +z
 (flapwise: out of the rotation plane) or +y (lagwise: in it) in the shape of the static
 deflection under a uniform load, with the slopes' rates to match, tip speed ``KICK`` m/s
-(about 1e-4 m of amplitude). The methods that compute in
-the support's frame take that velocity as it is; ``nonlinear_full``, which computes in the
-world frame and takes world velocities, gets it with the support's rigid velocity
-Omega x x added (else its rod would start at rest in the world, 0.2 m/s off the support's
-motion at the tip at 2 omega_1, and whirl). The run goes through
+(about 1e-4 m of amplitude). Every method is given it
+as a world velocity, the support's rigid velocity Omega x x added (``initial.velocity``
+is in world axes for every method; those that compute in the support's frame take it
+back, ``rodsim.scene.supports.support_frame_velocity``). The run goes through
 ``rodsim.simulate`` as ``rodsim run`` does (its world positions are turned back into the
 support's frame here, x_b = Q^T (x_w - p) + p), and the tip's body-frame flapwise
 (lagwise) displacement gives the frequency: the least-squares fit of
@@ -126,7 +125,7 @@ def kick_velocity(rod: Rod, motion: str) -> np.ndarray:
 
 def world_velocity(pose, positions: np.ndarray, body: np.ndarray) -> np.ndarray:
     """(N, 6) world DOF velocities of body-frame ones: the support's rigid velocity added
-    (what a method that computes in the world frame needs to start in the same state)."""
+    (``initial.velocity`` of a body-frame velocity: every method takes world velocities)."""
     world = np.empty_like(body)
     world[:, :3] = pose.velocity_to_world(positions, body[:, :3])
     world[:, 3:] = body[:, 3:] @ pose.rotation.T + pose.angular_velocity
@@ -202,9 +201,8 @@ def measure(rod: Rod, method: str, ratio: float, motion: str = "flapwise", *,
         times.append(frame.time)
         tip.append(body[component] + pose.pivot[component])
 
-    velocity = kick_velocity(rod, motion)
-    if stepper.forcing.motion is None:  # it computes in the world frame (nonlinear_full)
-        velocity = world_velocity(motion_of.state(0.0), rod.graph.node_position, velocity)
+    velocity = world_velocity(motion_of.state(0.0), rod.graph.node_position,
+                              kick_velocity(rod, motion))
     result = simulate(stepper, stepper.initial_state(velocity),
                       steps=scenario.time.steps, fields=("position",), energy=False,
                       sink=sink)

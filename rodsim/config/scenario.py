@@ -36,7 +36,9 @@ frames (the straightforward method, kept for comparison), ``modal_warping_edges`
 modes without warping, ``linear_full`` all DOFs with implicit generalized-alpha
 (spectral radius 1 is Newmark's average acceleration). A moving ``support`` runs the rod
 in the body's frame with its inertial (gravity, translational, Euler, centrifugal and
-Coriolis) forces; the trajectory holds world positions.
+Coriolis) forces; the trajectory holds world positions. Initial velocities are in world
+axes for every method (with a support, taken relative to it at t = 0 by the methods that
+compute in its frame).
 """
 
 from __future__ import annotations

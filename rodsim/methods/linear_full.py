@@ -3,8 +3,13 @@
 M u'' + C u' + K u = F(t) on the free DOFs, stepped by generalized-alpha
 (``solver.spectral_radius``; Newmark's average acceleration at 1). Follower loads act in
 the rest orientation of the nodes (small deformation). With a moving support the run is
-in the body's frame with its inertial loads and the Coriolis force -2 M (omega x v) at
-the velocity of the step's start. ``work`` is the trapezoidal sum of the loads' work,
+in the body's frame with its inertial loads, the Coriolis force -2 M (omega x v) at
+the velocity of the step's start and the first-order stiffness of its Euler and
+centrifugal loads, -sum_k c_k (K_G,k - S_k) u (``rodsim.scene.spin_stiffness``), at the
+displacement extrapolated to the step's end (u + dt v + dt^2 a / 2: O(dt^3), explicit, so
+the Newmark matrix is factorized once): on the Southwell scene within 0.1% of
+Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise (-58% flapwise at 2 omega_1
+without it). ``work`` is the trapezoidal sum of the loads' work,
 exact for Newmark (spectral radius 1) and approximate otherwise.
 """
 
@@ -90,6 +95,11 @@ class FullStepper:
         return force
 
     def initial_state(self, velocity: np.ndarray) -> State:
+        """At rest shape with world DOF velocities (N, 6) (with a moving support: relative
+        to its frame once turned, ``supports.support_frame_velocity``)."""
+        from rodsim.scene.supports import support_frame_velocity
+
+        velocity = support_frame_velocity(self.forcing, self.rest, velocity)
         v = velocity.ravel()[self.free].copy()
         u = np.zeros_like(v)
         force = self._force(0.0, v, u)

@@ -4,8 +4,13 @@ q'' + C_q q' + Lambda q = Phi^T F(t), each mode stepped by the exact propagator 
 damped oscillator (``rodsim.methods.integrators``) with the load held at its mid-step
 value; positions x = x0 + U q, rotations w = Psi q. Follower loads act in the rest
 orientation of the nodes. With a moving support the modes are coupled by its Coriolis
-term, stepped exactly by a propagator of the coupled system (cached while the support's
-angular velocity stays put).
+term and by the first-order stiffness of its Euler and centrifugal loads
+(``rodsim.scene.spin_stiffness``: the centrifugal softening and the geometric stiffness of
+the prestress), stepped exactly by a propagator of the coupled system (cached while the
+support's angular velocity and acceleration stay put). Linear in the displacement by
+definition, it holds the spinning rod's frequencies to first order: on the Southwell scene
+(``pipelines/southwell.py``) within 0.1% of Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise
+and lagwise (-12% / -58% flapwise without that stiffness).
 
 The step is exact for the load it holds, so the modal energy balance kinetic + strain -
 work = start energy - dissipated holds to rounding (``work`` sums f . (q_n+1 - q_n)).
@@ -73,7 +78,12 @@ class LinearModalStepper:
 
     # -- set-up -------------------------------------------------------------------------------
     def initial_state(self, velocity: np.ndarray) -> State:
-        """State at t = 0, at rest shape, with DOF velocities (N, 6) projected on the modes."""
+        """State at t = 0, at rest shape, with world DOF velocities (N, 6) (relative to a
+        moving support's frame once turned, ``supports.support_frame_velocity``)
+        projected on the modes."""
+        from rodsim.scene.supports import support_frame_velocity
+
+        velocity = support_frame_velocity(self.forcing, self.rest, velocity)
         m = self.eigenvalue.size
         q_dot = self.model.basis.matrix.T @ (self.model.mass @ velocity.ravel())
         return State(time=0.0, q=np.zeros(m), q_dot=q_dot)

@@ -12,8 +12,11 @@ particle at x_b with velocity v_b feels, per unit mass,
 omega, alpha_b = Q^T alpha). The first three are linear in x_b with time-dependent
 coefficients, so their consistent nodal loads are 15 fixed patterns M a_k evaluated once on
 the rest positions (3 uniform, 3 Euler, 9 centrifugal) times 15 scalars per step. Those
-patterns use rest positions: the change of the centrifugal load with the displacement is
-left out (second order for the slow spins of a support).
+patterns use rest positions; their first-order change with the displacement (the
+centrifugal softening) and the geometric stiffness of the prestress they cause (the
+centrifugal stiffening) are added by the methods from ``rodsim.scene.spin_stiffness``.
+Initial velocities are world velocities; ``support_frame_velocity`` takes them into the
+support's frame.
 """
 
 from __future__ import annotations
@@ -184,6 +187,25 @@ def coriolis_matrices(mass, basis_matrix: np.ndarray) -> np.ndarray:
         turned[:, :, :3] = np.cross(np.eye(3)[j], shapes[:, :, :3])
         result[j] = basis_matrix.T @ (mass @ turned.reshape(shapes.shape[0], -1).T)
     return 0.5 * (result - np.swapaxes(result, 1, 2))
+
+
+def support_frame_velocity(forcing, rest_position: np.ndarray, velocity: np.ndarray
+                           ) -> np.ndarray:
+    """(N, 6) the initial DOF velocities of a run in the frame it computes in: ``velocity``
+    (N, 6) is in world axes (``initial.velocity``: m/s, rad/s) for every method; a method
+    that computes in a moving support's frame (``forcing.motion`` set) takes the velocity
+    relative to the support at t = 0, Q^T (v - omega x Q (x0 - p) - d') and Q^T (w - omega)
+    at the rest positions x0, so a rod given the support's rigid velocity starts at rest
+    in its frame. Unchanged without a support."""
+    if forcing.motion is None:
+        return velocity
+    state = forcing.motion.state(0.0)
+    arm = (rest_position - state.pivot) @ state.rotation.T
+    body = np.empty_like(velocity, dtype=np.float64)
+    body[:, :3] = (velocity[:, :3] - np.cross(state.angular_velocity, arm)
+                   - state.velocity) @ state.rotation
+    body[:, 3:] = (velocity[:, 3:] - state.angular_velocity) @ state.rotation
+    return body
 
 
 def world_rotation_vectors(state: MotionState, body_rotation: np.ndarray) -> np.ndarray:

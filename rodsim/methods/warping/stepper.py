@@ -22,6 +22,22 @@ others use the compiled kernels. The choice depends on the inputs only (never on
 numba's cache holds), so a scene gives the same result on its first run and its second,
 and ``kernels`` ("numpy" or "numba") is recorded in the trajectory.
 
+Moving support (issue 19). The inertial loads on the rest shape are turned into the node
+frames as every world load; the first-order rest of the loads on the deformed state is
+taken into the coupled propagator of ``linear_modal`` (exact over a step): their change
+with the displacement (centrifugal softening) and the geometric stiffness of the axial
+forces they cause (``rodsim.scene.spin_stiffness``), less the first-order part the
+turning already gives (``_turned_rest_stiffness``). The turned loads alone hold only part
+of the geometric stiffness (the T' w' of a blade's -(T w')', not T w''): before,
++2.97 / +13.07% flapwise and +14.6 / +110.9% lagwise at 0.5 / 2 omega_1 on the Southwell
+scene; now -0.00 / -0.03% and -0.01 / +0.00% (``pipelines/southwell.py``). Left
+approximate: the loads' change with the displacement beyond first order (their turning,
+their second-order terms), the Coriolis force, which stays in modal space at the rest
+frames (its turning into the node frames, R_i^T omega against omega, is second order:
+rotation times velocity; nil at first order on the Southwell scene, not measured on
+fig. 3 / fig. 6), and what ``rodsim.scene.spin_stiffness`` leaves out (the prestress's
+moments and shear, the uniform loads' prestress).
+
 Every step is exact for the load it holds, so the modal energy balance holds to rounding
 as for ``linear_modal``. A per-component basis (hair) steps in ``.components``.
 """
@@ -33,8 +49,8 @@ import numpy as np
 from rodsim.methods import compiled
 from rodsim.methods.base import Model, State
 from rodsim.methods.linear_modal import LinearModalStepper
-from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 from rodsim.methods.warping import vectorized
+from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
 
 def force_guess(state: State) -> np.ndarray | None:
