@@ -241,7 +241,8 @@ def test_accelerating_support_equals_gravity_in_its_frame(tmp_path, paper):
 
 
 def test_spinning_support_carries_a_stiff_rod_round(tmp_path):
-    """A steel rod clamped on a support spinning at constant rate about z stays straight
+    """A steel rod clamped on a support spinning at constant rate about z, given the
+    support's rigid velocity at t = 0 (world axes, as ``initial.velocity`` is), stays straight
     (the centrifugal load only stretches it, by rho omega^2 L^2 / E ~ 1e-8): its tip is
     the rest tip turned by omega t."""
     graph = _structure(tmp_path, """
@@ -251,7 +252,9 @@ def test_spinning_support_carries_a_stiff_rod_round(tmp_path):
         constraints: [{nodes: [0], fix: all}]
         """)
     basis = _dense_modes(graph, 8)
-    support = "support: {rotation: {axis: [0, 0, 1], rate: 2.0, center: [0, 0, 0]}}"
+    # initial.velocity is the world's: the rod starts spinning with its support
+    support = ("support: {rotation: {axis: [0, 0, 1], rate: 2.0, center: [0, 0, 0]}}\n"
+               "initial: {velocity: [{angular_velocity: [0, 0, 2.0], center: [0, 0, 0]}]}")
     _, _, frames = _run(tmp_path, graph, basis,
                         _scene("modal_warping", "{}", duration=1.0, extra=support))
     for frame in frames:

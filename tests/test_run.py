@@ -118,6 +118,7 @@ def test_moving_support_turns_the_clamp_in_the_world(tmp_path, rod):
     code, output = _run(tmp_path, rod, """
         loads: {gravity: [0, -9.8, 0]}
         support: {rotation: {axis: [0, 1, 0], rate: 1.0, center: [0, 0, 0]}}
+        initial: {velocity: [{angular_velocity: [0, 1.0, 0], center: [0, 0, 0]}]}
         damping: {mass: 2.0}
         time: {dt: 0.0333333333333333, steps: 30}
         """)

@@ -3,11 +3,11 @@ and every method that takes a moving support on the non-rotating case (a support
 spins at rate 0: the moving-support path with zero inertial loads) against the beam.
 
 The rotating cases (Omega = 0.5 and 2 omega_1 against rodsim.reference.rotating_beam
-within 1%, flapwise and lagwise) fail on main for every method but nonlinear_full
-(measured in the commit that added this file: linear_full and linear_modal do not
-stiffen at all; the warping methods stiffen flapwise and lagwise alike, +3.0% / +13.1%
-flapwise, +14.6% / +111% lagwise), so they run only with RODSIM_SOUTHWELL=1, for the
-work on issue 19 (about 3.5 minutes, nearly all of it nonlinear_full's).
+within 1%, flapwise and lagwise) run for the modal methods and linear_full, which hold
+the support's first-order stiffness (rodsim.scene.spin_stiffness; before it, linear_full
+and linear_modal did not stiffen at all and the warping methods stiffened flapwise and
+lagwise alike, +3.0% / +13.1% flapwise, +14.6% / +111% lagwise). nonlinear_full's (exact,
+within 0.3%) take about 3.5 minutes: they run only with RODSIM_SOUTHWELL=1.
 """
 
 from __future__ import annotations
@@ -91,14 +91,28 @@ def test_methods_without_moving_supports_refuse_them(rod, method):
     assert "support" in row.refused and math.isnan(row.measured)
 
 
-@pytest.mark.skipif(os.environ.get("RODSIM_SOUTHWELL") != "1",
-                    reason="fails on main (issue 19); RODSIM_SOUTHWELL=1 runs it")
+FAST_METHODS = ("modal_warping", "modal_warping_edges", "linear_full", "linear_modal")
+
+
 @pytest.mark.parametrize("motion", ("flapwise", "lagwise"))
 @pytest.mark.parametrize("ratio", (0.5, 2.0))
-@pytest.mark.parametrize("method", SUPPORT_METHODS)
+@pytest.mark.parametrize("method", FAST_METHODS)
 def test_spinning_frequency_matches_rayleigh_ritz(rod, method, ratio, motion):
     """Issue 19's must-show: the first bending frequency at Omega = ratio omega_1 within
     1% of the Rayleigh-Ritz reference (flapwise: the Southwell stiffening; lagwise: with
-    its centrifugal softening)."""
-    row = southwell.measure(rod, method, ratio, motion)
+    its centrifugal softening), dt 4 ms over 2.5 s (at dt 2 ms over 4 s, measured within
+    0.1% for each of these methods; +13% / +111% for modal_warping at 2 omega_1 before
+    the support's first-order stiffness, -58% flapwise for the linear methods)."""
+    row = southwell.measure(rod, method, ratio, motion, dt=0.004, duration=2.5)
+    assert row.measured == pytest.approx(row.reference, rel=1e-2)
+
+
+@pytest.mark.skipif(os.environ.get("RODSIM_SOUTHWELL") != "1",
+                    reason="slow (about 3.5 minutes); RODSIM_SOUTHWELL=1 runs it")
+@pytest.mark.parametrize("motion", ("flapwise", "lagwise"))
+@pytest.mark.parametrize("ratio", (0.5, 2.0))
+def test_nonlinear_full_spinning_frequency_matches_rayleigh_ritz(rod, ratio, motion):
+    """As above for the geometrically exact ``nonlinear_full`` (world frame), dt 2 ms
+    over 4 s (measured within 0.3%)."""
+    row = southwell.measure(rod, "nonlinear_full", ratio, motion)
     assert row.measured == pytest.approx(row.reference, rel=1e-2)

@@ -59,7 +59,7 @@ class LinearModalStepper:
         self.node_modal = np.einsum("njm,pnj->pm", phi[forcing.node_nodes], forcing.node_values)
         self.coriolis = None
         self.spin_stiffness = None  # (12, m, m): see ``_maps``
-        self._maps_key = self._maps_value = None
+        self._maps_key = self._maps_value = self._spin_now = None
         if forcing.motion is not None:
             from rodsim.scene.spin_stiffness import spin_stiffness
             from rodsim.scene.supports import coriolis_matrices
@@ -100,6 +100,7 @@ class LinearModalStepper:
         if self.coriolis is None:
             return None
         key, omega, stiffness = self._spin(t)
+        self._spin_now = stiffness  # for ``spin_work`` of this step
         if self._maps_key != key:
             gyroscopic = 2.0 * np.tensordot(omega, self.coriolis, axes=1)
             self._maps_value = coupled_propagator(self.eigenvalue, self.propagator.damping,
@@ -118,12 +119,12 @@ class LinearModalStepper:
             stiffness = np.tensordot(coefficients[3:], self.spin_stiffness, axes=1)
         return key, omega, stiffness
 
-    def spin_work(self, state: State, q1: np.ndarray, t: float) -> float:
+    def spin_work(self, state: State, q1: np.ndarray) -> float:
         """The work of the added stiffness's force -S q over the step from ``state`` to
         q1 (trapezoidal), so that ``work`` stays the work of every load on the modes."""
         if self.spin_stiffness is None:
             return 0.0
-        stiffness = self._spin(t)[2]
+        stiffness = self._spin_now  # ``_maps`` of this step's t_mid
         return -0.5 * float((stiffness @ (state.q + q1)) @ (q1 - state.q))
 
     def _free_motion(self, state: State, maps) -> tuple[np.ndarray, np.ndarray]:
@@ -156,7 +157,7 @@ class LinearModalStepper:
             q1, v1 = q_hat + maps[1][:force.size] @ force, v_hat + maps[1][force.size:] @ force
         work = state.work + float(force @ (q1 - state.q))
         if maps is not None:
-            work += self.spin_work(state, q1, t_mid)
+            work += self.spin_work(state, q1)
         return State(time=state.time + self.dt, q=q1, q_dot=v1, work=work, force=force)
 
     # -- what a state looks like --------------------------------------------------------------

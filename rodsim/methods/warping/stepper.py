@@ -196,7 +196,7 @@ class WarpingStepper(LinearModalStepper):
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
         if maps is not None:
-            work += self.spin_work(state, q1, t_mid)
+            work += self.spin_work(state, q1)
         return State(time=state.time + self.dt, q=q1, q_dot=v1, work=work, force=force,
                      previous_force=state.force)
 
