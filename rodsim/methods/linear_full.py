@@ -3,8 +3,13 @@
 M u'' + C u' + K u = F(t) on the free DOFs, stepped by generalized-alpha
 (``solver.spectral_radius``; Newmark's average acceleration at 1). Follower loads act in
 the rest orientation of the nodes (small deformation). With a moving support the run is
-in the body's frame with its inertial loads and the Coriolis force -2 M (omega x v) at
-the velocity of the step's start. ``work`` is the trapezoidal sum of the loads' work,
+in the body's frame with its inertial loads, the Coriolis force -2 M (omega x v) at
+the velocity of the step's start and the first-order stiffness of its Euler and
+centrifugal loads, -sum_k c_k (K_G,k - S_k) u (``rodsim.scene.spin_stiffness``), at the
+displacement extrapolated to the step's end (u + dt v + dt^2 a / 2: O(dt^3), explicit, so
+the Newmark matrix is factorized once): on the Southwell scene within 0.1% of
+Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise (-58% flapwise at 2 omega_1
+without it). ``work`` is the trapezoidal sum of the loads' work,
 exact for Newmark (spectral radius 1) and approximate otherwise.
 """
 
@@ -54,10 +59,31 @@ class FullStepper:
         self.unconverged_steps = 0
         self.iteration_count = 0
         self._phi = modal_slices(model.basis)[0]
+        self.spin_stiffness = None  # the support's first-order stiffness: see ``_force``
+        if forcing.motion is not None and model.graph is not None:
+            from rodsim.scene.spin_stiffness import full_spin_stiffness
+            from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
-    def _force(self, t: float, v: np.ndarray) -> np.ndarray:
+            full = full_spin_stiffness(model.graph, model.mass,
+                                       forcing.world_values[-INERTIAL_PATTERN_COUNT:],
+                                       model.basis.fixed_dof)
+            if full is not None:  # stacked (12 n_free, n_free): one product a step
+                import scipy.sparse as sp
+
+                self.spin_stiffness = sp.vstack([matrix[free][:, free] for matrix in full],
+                                                format="csr")
+
+    def _force(self, t: float, v: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
+        """The load at t; with a moving support its Coriolis force at velocity v and its
+        first-order stiffness's force -sum_k c_k (K_G,k - S_k) u at displacement u."""
         world_c, node_c = self.forcing.coefficients(t)
         force = world_c @ self.world_dense + node_c @ self.node_dense
+        if self.spin_stiffness is not None and u is not None:
+            from rodsim.scene.spin_stiffness import COUNT, FIRST
+            from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
+
+            inertial = world_c[world_c.size - INERTIAL_PATTERN_COUNT + FIRST:][:COUNT]
+            force = force - inertial @ (self.spin_stiffness @ u).reshape(COUNT, -1)
         omega = self.forcing.body_angular_velocity(t)
         if omega is not None:  # Coriolis -2 M (omega x v), with the velocity at step start
             full = np.zeros(self.node_count * DOF_PER_NODE)
@@ -69,15 +95,22 @@ class FullStepper:
         return force
 
     def initial_state(self, velocity: np.ndarray) -> State:
+        """At rest shape with world DOF velocities (N, 6) (with a moving support: relative
+        to its frame once turned, ``supports.support_frame_velocity``)."""
+        from rodsim.scene.supports import support_frame_velocity
+
+        velocity = support_frame_velocity(self.forcing, self.rest, velocity)
         v = velocity.ravel()[self.free].copy()
         u = np.zeros_like(v)
-        force = self._force(0.0, v)
+        force = self._force(0.0, v, u)
         return State(time=0.0, q=u, q_dot=v, force=force,
                      q_ddot=self.integrator.acceleration(u, v, force))
 
     def step(self, state: State) -> State:
-        t1 = state.time + self.dt
-        force = self._force(t1, state.q_dot)
+        t1, dt = state.time + self.dt, self.dt
+        # The support's stiffness at the displacement extrapolated to t1 (O(dt^3))
+        predicted = state.q + dt * state.q_dot + 0.5 * dt * dt * state.q_ddot
+        force = self._force(t1, state.q_dot, predicted)
         u1, v1, a1 = self.integrator.step(state.q, state.q_dot, state.q_ddot, state.force,
                                           force)
         work = state.work + 0.5 * float((state.force + force) @ (u1 - state.q))

@@ -22,6 +22,22 @@ others use the compiled kernels. The choice depends on the inputs only (never on
 numba's cache holds), so a scene gives the same result on its first run and its second,
 and ``kernels`` ("numpy" or "numba") is recorded in the trajectory.
 
+Moving support (issue 19). The inertial loads on the rest shape are turned into the node
+frames as every world load; the first-order rest of the loads on the deformed state is
+taken into the coupled propagator of ``linear_modal`` (exact over a step): their change
+with the displacement (centrifugal softening) and the geometric stiffness of the axial
+forces they cause (``rodsim.scene.spin_stiffness``), less the first-order part the
+turning already gives (``_turned_rest_stiffness``). The turned loads alone hold only part
+of the geometric stiffness (the T' w' of a blade's -(T w')', not T w''): before,
++2.97 / +13.07% flapwise and +14.6 / +110.9% lagwise at 0.5 / 2 omega_1 on the Southwell
+scene; now -0.00 / -0.03% and -0.01 / +0.00% (``pipelines/southwell.py``). Left
+approximate: the loads' change with the displacement beyond first order (their turning,
+their second-order terms), the Coriolis force, which stays in modal space at the rest
+frames (its turning into the node frames, R_i^T omega against omega, is second order:
+rotation times velocity; nil at first order on the Southwell scene, not measured on
+fig. 3 / fig. 6), and what ``rodsim.scene.spin_stiffness`` leaves out (the prestress's
+moments and shear, the uniform loads' prestress).
+
 Every step is exact for the load it holds, so the modal energy balance holds to rounding
 as for ``linear_modal``. A per-component basis (hair) steps in ``.components``.
 """
@@ -34,6 +50,7 @@ from rodsim.methods import compiled
 from rodsim.methods.base import Model, State
 from rodsim.methods.linear_modal import LinearModalStepper
 from rodsim.methods.warping import vectorized
+from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
 
 def force_guess(state: State) -> np.ndarray | None:
@@ -140,6 +157,8 @@ class WarpingStepper(LinearModalStepper):
         self._load_rows = self.world_values.reshape(self.world_values.shape[0], 6 * world)
         self._fused = self.forcing.world_nodes.size == node_count and bool(
             np.array_equal(self.forcing.world_nodes, np.arange(node_count)))
+        if self.spin_stiffness is not None:
+            self.spin_stiffness = self.spin_stiffness + self._turned_rest_stiffness()
         if self.kernels == "numba":
             from rodsim.methods.warping.layout import block_loads, block_modes, has_torque
 
@@ -176,8 +195,28 @@ class WarpingStepper(LinearModalStepper):
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
+        if maps is not None:
+            work += self.spin_work(state, q1)
         return State(time=state.time + self.dt, q=q1, q_dot=v1, work=work, force=force,
                      previous_force=state.force)
+
+    def _turned_rest_stiffness(self) -> np.ndarray:
+        """(12, m, m) J_k = d/dq Phi^T R(q)^T P_k at q = 0 for the support's Euler and
+        centrifugal patterns P_k on the rest shape: the stiffness that turning them into
+        the node frames already gives (for a blade, the T' w' of -(T w')'). The geometric
+        stiffness of ``spin_stiffness`` is the whole -(T w')', so J_k is added back to it
+        (the spin stiffness is K_G - S + J, the force -(K_G - S + J) q)."""
+        from rodsim.scene.spin_stiffness import COUNT, FIRST
+
+        m = self.eigenvalue.size
+        turns = vectorized.NodeTurns(self._world_psi_rows, np.zeros(m))
+        start = self.world_values.shape[0] - INERTIAL_PATTERN_COUNT + FIRST
+        out = np.empty((COUNT, m, m))
+        for k in range(COUNT):
+            loads = self.world_values[start + k].reshape(-1, 2, 3)
+            out[k] = vectorized.force(turns, self._world_rows, self.world_phi, self.world_psi,
+                                      loads, True)[1]
+        return out
 
     def _force(self, q, world_c, fixed, *, with_jacobian: bool):
         """(m,) modal force at amplitudes q and its Jacobian (or None)."""
