@@ -64,10 +64,11 @@ class LinearModalStepper:
             from rodsim.scene.spin_stiffness import spin_stiffness
             from rodsim.scene.supports import coriolis_matrices
 
-            self.coriolis = coriolis_matrices(model.mass, basis.matrix)
+            mass_modes = np.asarray(model.mass @ basis.matrix)  # M Phi, shared
+            self.coriolis = coriolis_matrices(mass_modes, basis.matrix)
             if model.graph is not None:
                 patterns = forcing.world_values[-INERTIAL_PATTERN_COUNT:]
-                self.spin_stiffness = spin_stiffness(model.graph, model.mass, patterns,
+                self.spin_stiffness = spin_stiffness(model.graph, mass_modes, patterns,
                                                      basis.matrix, basis.fixed_dof)
         a = self.propagator.transition
         self._a = (a[:, 0, 0].copy(), a[:, 0, 1].copy(), a[:, 1, 0].copy(), a[:, 1, 1].copy())

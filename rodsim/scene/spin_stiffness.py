@@ -75,6 +75,42 @@ def geometric_element_stiffness(length: np.ndarray, axial: np.ndarray) -> np.nda
     return out * axial[:, None, None]
 
 
+def _prestress(graph, patterns: np.ndarray, fixed_dof: np.ndarray) -> np.ndarray:
+    """(12, E) the axial forces N (tension positive) of the static solutions of K u = P_k
+    of the inertial ``patterns`` (15, N, 6) on the DOFs not in ``fixed_dof`` (N, 6): a
+    sparse Cholesky of K (``rodsim.modal.eigen.factorize``: CHOLMOD where installed)."""
+    from rodsim.fem.assembly import assemble, template_scalars
+    from rodsim.modal.eigen import factorize
+
+    stiffness, _ = assemble(graph)
+    free = ~fixed_dof.ravel()
+    solve = factorize(stiffness.tocsr()[free][:, free]).solve
+    loads = patterns[FIRST:FIRST + COUNT].reshape(COUNT, -1)[:, free]
+    static = np.zeros((COUNT, graph.node_count * DOF_PER_NODE))
+    static[:, free] = np.asarray(solve(np.ascontiguousarray(loads.T))).T
+    static = static.reshape(COUNT, graph.node_count, DOF_PER_NODE)
+    a, b = graph.edge_nodes[:, 0], graph.edge_nodes[:, 1]
+    axial_stiffness = template_scalars(graph, ("stiffness",))["stiffness"][:, 0]  # E A / L
+    stretch = np.einsum("ej,kej->ke", graph.edge_frame[:, 0], static[:, b, :3] - static[:, a, :3])
+    return axial_stiffness * stretch
+
+
+def _unit_geometric(graph) -> tuple[np.ndarray, np.ndarray]:
+    """((E, 12, 12) each element's geometric stiffness under a unit axial force in world
+    axes, T^T K_G T with T = diag(F, F, F, F); (E, 12) its DOFs, node-major)."""
+    frame = graph.edge_frame  # (E, 3, 3), rows the local axes
+    a, b = graph.edge_nodes[:, 0], graph.edge_nodes[:, 1]
+    length = graph.edge_length
+    unit = geometric_element_stiffness(length, np.ones_like(length))
+    turn = np.zeros((length.size, 12, 12))
+    for block in range(4):
+        turn[:, 3 * block:3 * block + 3, 3 * block:3 * block + 3] = frame
+    world = np.einsum("eji,ejk,ekl->eil", turn, unit, turn, optimize=True)
+    dofs = np.concatenate([6 * a[:, None] + np.arange(6), 6 * b[:, None] + np.arange(6)],
+                          axis=1)
+    return world, dofs
+
+
 def full_spin_stiffness(graph, mass, patterns: np.ndarray, fixed_dof: np.ndarray):
     """(12,) sparse (6 N, 6 N) K_G,k - S_k, world axes, node-major, of a graph under the
     inertial ``patterns`` (15, N, 6) of its support (``fixed_dof`` (N, 6): where the
@@ -82,43 +118,23 @@ def full_spin_stiffness(graph, mass, patterns: np.ndarray, fixed_dof: np.ndarray
     consistent load M A_k of the field on the DOFs (symmetrized for the symmetric
     centrifugal fields), ``K_G,k`` the geometric stiffness of the axial forces of the
     static solution of K u = P_k. None when no DOF is fixed (a free body's prestress is
-    not a static solution)."""
+    not a static solution). ``linear_full``'s; the modal methods take ``spin_stiffness``,
+    which projects without assembling these."""
     import scipy.sparse as sp
-    from scipy.sparse.linalg import splu
-
-    from rodsim.fem.assembly import assemble, template_scalars
 
     if not fixed_dof.any():
         return None
     node_count = graph.node_count
     mass = mass.tocsr() if hasattr(mass, "tocsr") else sp.csr_matrix(mass)
-    stiffness, _ = assemble(graph)
-    free = ~fixed_dof.ravel()
-    solve = splu(stiffness.tocsr()[free][:, free].tocsc()).solve
-    loads = patterns[FIRST:FIRST + COUNT].reshape(COUNT, -1)[:, free]
-    static = np.zeros((COUNT, node_count * DOF_PER_NODE))
-    static[:, free] = solve(np.ascontiguousarray(loads.T)).T
-    static = static.reshape(COUNT, node_count, DOF_PER_NODE)
-    frame = graph.edge_frame  # (E, 3, 3), rows the local axes
-    a, b = graph.edge_nodes[:, 0], graph.edge_nodes[:, 1]
-    length = graph.edge_length
-    axial_stiffness = template_scalars(graph, ("stiffness",))["stiffness"][:, 0]  # E A / L
-    # The unit-force element matrix in world axes: T^T K T, T = diag(F, F, F, F).
-    unit = geometric_element_stiffness(length, np.ones_like(length))
-    turn = np.zeros((length.size, 12, 12))
-    for block in range(4):
-        turn[:, 3 * block:3 * block + 3, 3 * block:3 * block + 3] = frame
-    world = np.einsum("eji,ejk,ekl->eil", turn, unit, turn, optimize=True)
-    dofs = np.concatenate([6 * a[:, None] + np.arange(6), 6 * b[:, None] + np.arange(6)],
-                          axis=1)  # (E, 12)
+    axial = _prestress(graph, patterns, fixed_dof)
+    world, dofs = _unit_geometric(graph)
     rows = np.repeat(dofs, 12, axis=1).ravel()
     columns = np.tile(dofs, (1, 12)).ravel()
     maps = field_maps()
     size = node_count * DOF_PER_NODE
     out = []
     for k in range(COUNT):
-        stretch = np.einsum("ej,ej->e", frame[:, 0], static[k, b, :3] - static[k, a, :3])
-        values = ((axial_stiffness * stretch)[:, None, None] * world).ravel()
+        values = (axial[k][:, None, None] * world).ravel()
         geometric = sp.csr_matrix((values, (rows, columns)), shape=(size, size))
         softening = mass @ sp.kron(sp.identity(node_count), maps[k], format="csr")
         if k >= 3:
@@ -127,11 +143,27 @@ def full_spin_stiffness(graph, mass, patterns: np.ndarray, fixed_dof: np.ndarray
     return out
 
 
-def spin_stiffness(graph, mass, patterns: np.ndarray, basis_matrix: np.ndarray,
-                   fixed_dof: np.ndarray) -> np.ndarray | None:
+def spin_stiffness(graph, mass_modes: np.ndarray, patterns: np.ndarray,
+                   basis_matrix: np.ndarray, fixed_dof: np.ndarray) -> np.ndarray | None:
     """(12, m, m) Phi^T (K_G,k - S_k) Phi (``full_spin_stiffness``) of the modes
-    ``basis_matrix`` (6 N, m), or None."""
-    full = full_spin_stiffness(graph, mass, patterns, fixed_dof)
-    if full is None:
+    ``basis_matrix`` (6 N, m), ``mass_modes`` = M Phi, or None: element by element
+    (Phi_e^T K_G,e Phi_e, once, scaled by each field's axial forces) and
+    (M Phi)^T (I x A_k) Phi, without assembling the sparse matrices (blub_fish: 26 s with
+    them, most of it SuperLU and assembly; 3.6 s so, 2.6 s of it the prestress)."""
+    if not fixed_dof.any():
         return None
-    return np.stack([basis_matrix.T @ (matrix @ basis_matrix) for matrix in full])
+    axial = _prestress(graph, patterns, fixed_dof)
+    world, dofs = _unit_geometric(graph)
+    modes = basis_matrix.shape[1]
+    local = basis_matrix[dofs]  # (E, 12, m)
+    per_element = np.einsum("eim,eij,ejn->emn", local, world, local, optimize=True)
+    geometric = np.einsum("ke,emn->kmn", axial, per_element)
+    nodal = basis_matrix.reshape(graph.node_count, DOF_PER_NODE, modes)
+    out = np.empty((COUNT, modes, modes))
+    for k, field in enumerate(field_maps()):
+        mapped = np.einsum("ij,njm->nim", field, nodal).reshape(-1, modes)
+        softening = mass_modes.T @ mapped
+        if k >= 3:
+            softening = 0.5 * (softening + softening.T)
+        out[k] = geometric[k] - softening
+    return out

@@ -170,8 +170,9 @@ def inertial_patterns(mass, rest_position: np.ndarray, pivot: np.ndarray) -> np.
     return np.asarray((mass @ flat.T).T).reshape(fields.shape)
 
 
-def coriolis_matrices(mass, basis_matrix: np.ndarray) -> np.ndarray:
-    """(3, mode_count, mode_count) G_j = Phi^T M T_j Phi, T_j: translational v -> e_j x v.
+def coriolis_matrices(mass_modes: np.ndarray, basis_matrix: np.ndarray) -> np.ndarray:
+    """(3, mode_count, mode_count) G_j = Phi^T M T_j Phi, T_j: translational v -> e_j x v,
+    as (M Phi)^T (T_j Phi) from ``mass_modes`` = M Phi (6 N, m) (M is symmetric).
 
     The modal Coriolis force is -2 sum_j omega_b,j G_j q'. Applying e_j x to the nodal
     DOFs and then the consistent M is not exactly the consistent Coriolis operator (whose
@@ -179,13 +180,13 @@ def coriolis_matrices(mass, basis_matrix: np.ndarray) -> np.ndarray:
     measured on the paper helix, pumps energy in. So G_j is made skew-symmetric, like the
     true operator: the Coriolis force then does no work.
     """
-    node_count = mass.shape[0] // DOF_PER_NODE
+    node_count = basis_matrix.shape[0] // DOF_PER_NODE
     shapes = basis_matrix.T.reshape(-1, node_count, DOF_PER_NODE)  # (m, N, 6)
     result = np.empty((3, shapes.shape[0], shapes.shape[0]))
     for j in range(3):
         turned = np.zeros_like(shapes)
         turned[:, :, :3] = np.cross(np.eye(3)[j], shapes[:, :, :3])
-        result[j] = basis_matrix.T @ (mass @ turned.reshape(shapes.shape[0], -1).T)
+        result[j] = mass_modes.T @ turned.reshape(shapes.shape[0], -1).T
     return 0.5 * (result - np.swapaxes(result, 1, 2))
 
 
