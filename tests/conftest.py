@@ -6,6 +6,7 @@ numba cache folder holding only modal_chain's ahead-of-time module.
 """
 
 import os
+import shutil
 
 import pytest
 
@@ -22,6 +23,8 @@ def ahead_cache(tmp_path_factory):
 
     if not compiled.HAVE_NUMBA:
         pytest.skip("numba not installed: nothing is compiled ahead")
+    if shutil.which("cc") is None and shutil.which("gcc") is None:
+        pytest.skip("no C compiler: numba.pycc cannot build (runs then load numba's cache)")
     warm.warm()  # every entry point compiled (numba's cache is read before the switch)
     folder = tmp_path_factory.mktemp("ahead_cache")
     before = os.environ.get("NUMBA_CACHE_DIR")
