@@ -8,7 +8,7 @@ plain extension module that imports in a millisecond without numba.
 ``build(name, entry_points)`` exports each entry point (a numba dispatcher, called once
 already so that it has exactly one compiled signature) under ``<module>_<function>`` with
 that signature, compiled for this machine's CPU, into ``folder()/<name>_<stamp>``
-(``stamp``: the entry points' sources, numpy's and numba's versions). ``load(name,
+(``stamp``: the entry points' sources, numpy's and numba's versions, the CPU). ``load(name,
 kernel_file)`` imports the module of the current stamp or returns None: it needs neither
 numba nor the kernel modules. The folder is the numba cache's (``NUMBA_CACHE_DIR``, else
 ``rodsim/methods/__pycache__``), so what clears one clears both. Building needs a C
@@ -19,10 +19,12 @@ deprecation" since numba 0.57: where it is gone, the build fails and is recorded
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import importlib.machinery
 import importlib.util
 import os
+import platform
 import shutil
 import sys
 import sysconfig
@@ -52,12 +54,27 @@ def _numba_version() -> str:
     return version_file.read_text() if version_file.exists() else spec.origin
 
 
+@functools.cache
+def _cpu() -> str:
+    """The machine and its CPU's features (the module is compiled for this CPU: a cache
+    folder shared by machines of other CPUs must not load it)."""
+    features = ""
+    try:
+        with open("/proc/cpuinfo") as info:
+            features = next((line for line in info if line.startswith(("flags", "Features"))),
+                            "")
+    except OSError:
+        pass
+    return f"{platform.machine()} {platform.processor()} {features}"
+
+
 def stamp(kernel_file: str) -> str:
     """16 hex digits over the kernel folder's sources (``compiled``'s folder stamp),
-    numpy's and numba's versions."""
+    numpy's and numba's versions and the CPU (``_cpu``)."""
     digest = hashlib.sha256(compiled.source_stamp(kernel_file))
     digest.update(np.__version__.encode())
     digest.update(_numba_version().encode())
+    digest.update(_cpu().encode())
     return digest.hexdigest()[:16]
 
 
