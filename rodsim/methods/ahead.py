@@ -14,7 +14,11 @@ numba nor the kernel modules. The folder is the numba cache's (``NUMBA_CACHE_DIR
 ``rodsim/methods/__pycache__``), so what clears one clears both. Building needs a C
 compiler (pycc compiles numba's helper C sources); ``numba.pycc`` is marked "pending
 deprecation" since numba 0.57: where it is gone, the build fails and is recorded
-(``record_failure``), and runs load numba's cache as before.
+(``record_failure``), and runs load numba's cache as before. pycc compiles an exported
+function's own body with numba's default options (``error_model="python"``: a division
+by zero raises), its callees with theirs: an entry point should leave its arithmetic to
+the kernels it calls (the chain's divide only by constants); the tests compare the module
+with numba's kernels bit for bit.
 """
 
 from __future__ import annotations
