@@ -21,8 +21,10 @@ examples:
       --label "g = 4.9" --label "g = 9.8" --label "g = 19.6" -o gravity.mp4
   rodsim render helix.h5 --graph helix.graph.h5 --ghost rigid.h5 -o helix.mp4
 
---size, --fps, --every, --mesh-rods, --no-floor and --no-shadows override the scenario's
-render: section, which also sets camera, background, colours and ghost_opacity (README)."""
+--size, --fps, --every, --mesh-rods, --no-floor, --no-shadows and --no-body override the
+scenario's render: section, which also sets camera, background, colours and ghost_opacity
+(README). A trajectory whose scenario gave support.body draws that body with the
+support's motion, stored in the trajectory (a kinematic body: it does not touch the rods)."""
 
 
 class _AddPanel(argparse.Action):
@@ -108,6 +110,8 @@ def register(subparsers) -> None:
                         help="draw no floor")
     parser.add_argument("--no-shadows", dest="shadows", action="store_false", default=None,
                         help="draw no shadows (faster)")
+    parser.add_argument("--no-body", dest="body", action="store_false", default=None,
+                        help="do not draw the moving support's body (support.body)")
     parser.set_defaults(handler=main, also=None)
 
 
@@ -120,7 +124,7 @@ def _settings(args, *, source: str | None, render_section):
     if args.size is not None:
         check_size(*args.size, where=lambda message: InputError(f"--size: {message}"))
         changes["width"], changes["height"] = args.size
-    for name in ("fps", "every", "floor", "shadows", "mesh_rods"):
+    for name in ("fps", "every", "floor", "shadows", "mesh_rods", "body"):
         if getattr(args, name) is not None:
             changes[name] = getattr(args, name)
     return settings.replace(**changes)

@@ -21,7 +21,9 @@ EPILOG = """scenario keys (SI units; see rodsim/config/scenario.py for the full 
               {sine: {frequency, phase}}
   initial     velocity: [{nodes | select, velocity, angular_velocity, center}]
   support     rotation: {axis, rate, center, profile} and/or
-              translation: {velocity, profile}, or keyframes: [{time, position, rotation}]
+              translation: {velocity, profile}, or keyframes: [{time, position, rotation}];
+              body: {sphere: {radius, center}} | {box: {size, center}} | {mesh: FILE}
+              (drawn by rodsim render with the support's motion; no contact)
   solver      {iterations, tolerance, spectral_radius}
   output      {every, fields: [position, rotation, velocity], energy}
   checks      {energy_factor}
@@ -265,11 +267,16 @@ def main(args) -> int:
     attributes["mode_count"] = (0 if full
                                 else getattr(stepper, "mode_count", basis.mode_count))
     attributes["kernels"] = getattr(stepper, "kernels", "numpy")
+    from rodsim.scene.supports import stored_support
+
+    support, pose = stored_support(scenario.support, model.forcing.motion)
     with _StopOnSignal() as stop, TrajectoryWriter(
             args.output, node_count=graph.node_count, fields=output.fields,
-            energies=energies, attributes=attributes, resume=resume) as writer:
+            energies=energies, attributes=attributes, resume=resume,
+            support=support) as writer:
         def sink(frame) -> None:
-            writer.append(frame.time, energy=frame.energy, **frame.arrays)
+            writer.append(frame.time, energy=frame.energy, support=pose(frame.time),
+                          **frame.arrays)
 
         try:
             result = simulate(stepper, state, steps=time.steps, every=output.every,

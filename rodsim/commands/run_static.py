@@ -68,15 +68,22 @@ def run_static(args, scenario, graph) -> int:
     rest = graph.node_position
     frames = [(0.0, np.zeros((graph.node_count, 6)))]
     frames += [(factor, state.q.reshape(-1, 6)) for factor, state in path.steps]
+    from rodsim.scene.supports import stored_support
+
+    support, pose = stored_support(scenario.support, motion)
+    # the support stands at its pose at static.time (at rest without one) in every frame
+    static_pose = pose(settings.time if settings.time is not None else 0.0)
+    if motion is not None and settings.time is None:
+        static_pose = (np.zeros(3), np.zeros(3))
     with TrajectoryWriter(args.output, node_count=graph.node_count, fields=fields,
-                          energies=(), attributes=attributes) as writer:
+                          energies=(), attributes=attributes, support=support) as writer:
         for factor, q in frames:
             arrays = {"position": rest + q[:, :3]}
             if "rotation" in fields:
                 arrays["rotation"] = q[:, 3:].copy()
             if "velocity" in fields:
                 arrays["velocity"] = np.zeros((graph.node_count, 3))
-            writer.append(factor, **arrays)
+            writer.append(factor, support=static_pose, **arrays)
     reached = path.steps[-1][0] if path.steps else 0.0
     print(f"{args.output}: static {scenario.method}: {len(path.steps)} load steps to load "
           f"factor {reached:.6g} of 1 in {wall:.3g} s ({path.iterations} Newton updates, "

@@ -16,6 +16,7 @@ naming the file and the key path.
 | `support.rotation` | `{axis, rate (rad/s), center (m), profile}` of the rigid support | none |
 | `support.translation` | `{velocity (m/s), profile}`; combines with `rotation` | none |
 | `support.keyframes[]` | `{time (s), position (m), rotation (rad vector)}`, C2 spline | none |
+| `support.body` | `{sphere: {radius, center}}`, `{box: {size, center}}` or `{mesh: FILE}` | none |
 | `solver` | `iterations`, `tolerance` (warping), `spectral_radius` (linear_full) | `8, 1e-8, .5` |
 | `output` | `every` k-th step; `fields`: `position, rotation, velocity`; `energy` | see below |
 | `checks` | `energy_factor`: divergence when energy exceeds this times its scale | `1e6` |
@@ -26,6 +27,9 @@ duration}}` the C1 cubic 3s^2 - 2s^3; `{sine: {frequency, phase}}` sin(2 pi f t 
 `{pulse: {start, duration}}` 1 inside, 0 outside. Initial velocities: v = velocity +
 angular_velocity x (x - center), rotation rates = angular_velocity; later entries win.
 Keyframes: the first is `{time: 0}` at rest; the body is at rest at the first and last.
+Support body: the shape of the moving body, in world coordinates at rest (t = 0), for
+``rodsim render`` to draw with the support's motion. It is kinematic: it does not touch
+the rods (no contact). ``mesh`` is an OBJ or OFF file, relative to the scenario's folder.
 Output defaults: `every: 1`, `fields: [position, rotation]`, `energy: true`.
 
 Methods: ``modal_warping`` rotates the loads by the end-of-step node frames (solved by
@@ -58,6 +62,7 @@ ANALYSES = ("dynamic", "static")
 STATIC_METHODS = ("nonlinear_full",)  # the methods with a static solve
 FIELDS = ("position", "rotation", "velocity")
 FRAMES = ("world", "node")
+BODY_KINDS = ("sphere", "box", "mesh")
 PROFILE_KINDS = ("constant", "ramp", "smooth_ramp", "sine", "pulse")
 ZERO: Vector3 = (0.0, 0.0, 0.0)
 
@@ -154,10 +159,24 @@ class KeyframeConfig:
 
 
 @dataclass(frozen=True)
+class SupportBodyConfig:
+    """The support's body as drawn, in world coordinates at rest: a ``sphere`` of
+    ``radius`` (m) about ``center``, a ``box`` of edge lengths ``size`` (m, along x, y, z)
+    about ``center``, or the triangles of the ``mesh`` file (an absolute path)."""
+
+    kind: str
+    radius: float = 0.0
+    size: Vector3 = ZERO
+    center: Vector3 = ZERO
+    mesh: str = ""
+
+
+@dataclass(frozen=True)
 class SupportConfig:
     rotation: RotationMotionConfig | None = None
     translation: TranslationMotionConfig | None = None
     keyframes: tuple[KeyframeConfig, ...] = ()
+    body: SupportBodyConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -320,7 +339,44 @@ def _unit(node: Mapping, key: str) -> Vector3:
     return tuple(v / norm for v in vector)
 
 
-def _read_support(node: Mapping | None) -> SupportConfig | None:
+def _read_body(node: Mapping, folder: Path) -> SupportBodyConfig:
+    """``support.body``: one of sphere, box, mesh (a mesh file must hold triangles)."""
+    kind = node.one_of(BODY_KINDS)
+    if kind == "mesh":
+        from rodsim.errors import InputError
+        from rodsim.geometry.mesh_import import read_mesh
+
+        name = node.take_str("mesh")
+        path = folder / name
+        if path.suffix.lower() not in (".obj", ".off"):
+            raise node.error(f"must be an OBJ or OFF file, got {name!r}", "mesh")
+        if not path.is_file():
+            raise node.error(f"no such file {str(path)!r} (relative to the scenario's "
+                             "folder); give an existing OBJ or OFF file", "mesh")
+        try:
+            mesh = read_mesh(path)
+        except InputError as error:
+            raise node.error(f"{error}; fix the file or give another", "mesh") from None
+        if mesh.triangle.shape[0] == 0:
+            raise node.error(f"{name} has no faces to draw; give a mesh with faces", "mesh")
+        node.finish()
+        return SupportBodyConfig(kind="mesh", mesh=str(path.resolve()))
+    spec = node.child(kind)
+    if kind == "sphere":
+        body = SupportBodyConfig(kind=kind, radius=spec.take_float("radius", positive=True),
+                                 center=spec.take_vector("center", ZERO))
+    else:
+        size = spec.take_vector("size")
+        if not all(v > 0 for v in size):
+            raise spec.error(f"must be three positive edge lengths [x, y, z] in m, got "
+                             f"{list(size)}", "size")
+        body = SupportBodyConfig(kind=kind, size=size, center=spec.take_vector("center", ZERO))
+    spec.finish()
+    node.finish()
+    return body
+
+
+def _read_support(node: Mapping | None, folder: Path = Path(".")) -> SupportConfig | None:
     if node is None:
         return None
     if node.has("keyframes") and (node.has("rotation") or node.has("translation")):
@@ -357,8 +413,10 @@ def _read_support(node: Mapping | None) -> SupportConfig | None:
                              "keyframes[0]")
     if rotation is None and translation is None and not keyframes:
         raise node.error("needs rotation, translation or keyframes")
+    body = _read_body(node.child("body"), folder) if node.has("body") else None
     node.finish()
-    return SupportConfig(rotation=rotation, translation=translation, keyframes=tuple(keyframes))
+    return SupportConfig(rotation=rotation, translation=translation, keyframes=tuple(keyframes),
+                         body=body)
 
 
 def _read_output(node: Mapping | None) -> OutputConfig:
@@ -446,7 +504,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
         method=method,
         output=_read_output(root.child("output", None)),
         initial_velocity=_read_initial(root.child("initial", None)),
-        support=_read_support(root.child("support", None)),
+        support=_read_support(root.child("support", None), path.parent),
         solver=_read_solver(root.child("solver", None)),
         checks=_read_checks(root.child("checks", None)),
         render=render,

@@ -116,12 +116,38 @@ def video_fps(times: np.ndarray, *, every: int) -> float:
     return float(np.clip(round(1.0 / (step * every), 3), 1.0, 240.0))
 
 
-def _sample_points(feed_frames, schedule: np.ndarray) -> np.ndarray:
+def _sample_points(feed_frames, schedule: np.ndarray, *, body: bool = False) -> np.ndarray:
+    """Node positions of frames sampled over the run (and the body's, with ``body``)."""
     picks = np.unique(schedule[np.linspace(0, len(schedule) - 1,
                                            min(FIT_FRAMES, len(schedule))).astype(int)])
     positions, _ = feed_frames.read(picks)
     stride = max(1, positions.shape[1] // FIT_NODES)
-    return positions[:, ::stride].reshape(-1, 3)
+    points = positions[:, ::stride].reshape(-1, 3)
+    track = feed_frames.support
+    if not body or track is None or track.body is None or not len(track.rotation):
+        return points
+    from rodsim.render.body import body_geometry, moved
+
+    rest = body_geometry(track.body, (1.0, 1.0, 1.0))[0]
+    rest = rest[::max(1, len(rest) // 2000)]
+    picks = np.minimum(picks, len(track.rotation) - 1)
+    moved_points = [moved(rest, rotation, track.translation[index]) for index, rotation
+                    in zip(picks, track.rotation_matrices(picks), strict=True)]
+    return np.concatenate([points, *moved_points])
+
+
+def _body_drawing(frames, feed, settings: RenderSettings, *, shadow, origins):
+    """The ``render.body.BodyDrawing`` of a panel's trajectory, or None when it stores no
+    body (or the render section hides it)."""
+    track = frames.support
+    if not settings.body or track is None or track.body is None or not len(track.rotation):
+        return None
+    from rodsim.render.body import BodyDrawing
+
+    index = min(int(feed.schedule[0]), len(track.rotation) - 1)
+    return BodyDrawing(track.body, colour=settings.colours.body,
+                       rotation=track.rotation_matrices([index])[0],
+                       translation=track.translation[index], shadow=shadow, origins=origins)
 
 
 def choose_camera(points: np.ndarray, *, settings: RenderSettings, aspect: float, up,
@@ -207,7 +233,9 @@ def render_video(panels: list[Panel], settings: RenderSettings, *, output: str |
         fps = settings.fps or video_fps(main.time, every=settings.every)
 
         padding = max(tube_padding(m.graph, mesh_rods=settings.mesh_rods) for m in feeds)
-        points = np.concatenate([_sample_points(f.frames, f.schedule) for f in feeds.values()])
+        bodies = {p.motion for p in panels} if settings.body else set()
+        points = np.concatenate([_sample_points(f.frames, f.schedule, body=m in bodies)
+                                 for m, f in feeds.items()])
         camera = choose_camera(points, settings=settings, aspect=aspect, up=up,
                                padding=padding)
         floor = None
@@ -229,7 +257,7 @@ def render_video(panels: list[Panel], settings: RenderSettings, *, output: str |
                    for layer, k in (("object", 1.0), ("ghost", 2.0), ("shadow", 3.0))}
 
         canvas = stack.enter_context(OffscreenCanvas(panel_width, height))
-        scenes, drawings = [], []
+        scenes, drawings, body_drawings = [], [], []
         for index, panel in enumerate(panels):
             if settings.floor:
                 floor = floor_mesh(centre=centre, up=up_unit, size=4.0 * extent,
@@ -253,8 +281,14 @@ def render_video(panels: list[Panel], settings: RenderSettings, *, output: str |
                 for mesh in drawing.meshes:
                     scene.add(mesh)
                 panel_drawings.append((motion, drawing))
+            body = _body_drawing(opened[panel.motion], feeds[panel.motion], settings,
+                                 shadow=shadow, origins=(origins["object"], origins["shadow"]))
+            if body is not None:
+                for mesh in body.meshes:
+                    scene.add(mesh)
             scenes.append(scene)
             drawings.append(panel_drawings)
+            body_drawings.append(body)
         labels = [(index * panel_width, panel.label) for index, panel in enumerate(panels)
                   if panel.label]
         font = _label_font(height) if labels else None
@@ -275,6 +309,9 @@ def render_video(panels: list[Panel], settings: RenderSettings, *, output: str |
                 for motion, drawing in drawings[index]:
                     position, rotation = feeds[motion].get(frame)
                     drawing.update(canvas, position, rotation)
+                if body_drawings[index] is not None:
+                    _move_body(body_drawings[index], canvas, opened[panels[index].motion],
+                               feeds[panels[index].motion].schedule[frame])
                 tock = time.perf_counter()
                 left = index * panel_width
                 picture[:, left:left + panel_width] = scene.render(canvas)
@@ -300,6 +337,13 @@ def render_video(panels: list[Panel], settings: RenderSettings, *, output: str |
         seconds_setup=setup_done - started, seconds_geometry=geometry, seconds_draw=draw,
         seconds_output=write, camera=camera,
         shader_programs=programs, incomplete=incomplete)
+
+
+def _move_body(drawing, canvas, frames, stored_frame: int) -> None:
+    """Put a panel's body at the support pose of its stored frame."""
+    track = frames.support
+    index = min(int(stored_frame), len(track.rotation) - 1)
+    drawing.update(canvas, track.rotation_matrices([index])[0], track.translation[index])
 
 
 class _NoBar:

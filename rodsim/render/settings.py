@@ -9,11 +9,12 @@ render:
                             # any subset; the rest is fitted to the whole trajectory
   background: [1, 1, 1]     # colours: [r, g, b] in 0..1 or "#rrggbb"
   colours: {rod: "#d9622b", stripe: "#1f2a44", mesh: "#8fb3d9", ghost: "#7a7a7a",
-            floor: "#d8d8d8", floor_alt: "#c4c4c4"}
+            floor: "#d8d8d8", floor_alt: "#c4c4c4", body: "#a9a39a"}
   ghost_opacity: 0.35
   floor: true
   shadows: true
   mesh_rods: false          # also draw the rods of a surface mesh
+  body: true                # draw the moving support's body (support.body), if stored
 ```
 """
 
@@ -54,6 +55,7 @@ class Colours:
     ghost: Colour = hex_colour("#7a7a7a")
     floor: Colour = hex_colour("#d8d8d8")
     floor_alt: Colour = hex_colour("#c4c4c4")
+    body: Colour = hex_colour("#a9a39a")  # the support body: a warm neutral grey
 
 
 @dataclass(frozen=True)
@@ -71,6 +73,7 @@ class RenderSettings:
     floor: bool = True
     shadows: bool = True
     mesh_rods: bool = False
+    body: bool = True
     rod_colour_given: bool = False  # True when colours.rod was set (panels then share it)
 
     def replace(self, **changes) -> RenderSettings:
@@ -143,7 +146,7 @@ def parse_render_section(data, *, source: str) -> RenderSettings:
         rod_given = colour_section.has("rod")
         colours = Colours(**{
             name: _colour(colour_section, name, getattr(defaults.colours, name))
-            for name in ("rod", "stripe", "mesh", "ghost", "floor", "floor_alt")})
+            for name in ("rod", "stripe", "mesh", "ghost", "floor", "floor_alt", "body")})
         colour_section.finish()
     settings = RenderSettings(
         width=width, height=height, fps=fps, every=every, camera=camera,
@@ -154,6 +157,7 @@ def parse_render_section(data, *, source: str) -> RenderSettings:
         floor=section.take_bool("floor", defaults.floor),
         shadows=section.take_bool("shadows", defaults.shadows),
         mesh_rods=section.take_bool("mesh_rods", defaults.mesh_rods),
+        body=section.take_bool("body", defaults.body),
         rod_colour_given=rod_given,
     )
     section.finish()

@@ -149,6 +149,38 @@ def support_motion(config: SupportConfig) -> AxisMotion | KeyframeMotion:
     )
 
 
+def support_body(config):
+    """The ``storage.support_record.SupportBody`` of a ``support.body`` section (None if
+    absent); a mesh file is read here and its unused vertices dropped."""
+    from rodsim.storage.support_record import SupportBody
+
+    if config is None:
+        return None
+    if config.kind != "mesh":
+        return SupportBody(kind=config.kind, radius=float(config.radius),
+                           center=tuple(config.center), size=tuple(config.size))
+    from rodsim.geometry.mesh_import import read_mesh
+
+    mesh = read_mesh(config.mesh)
+    used = np.unique(mesh.triangle)
+    renumber = np.full(mesh.vertex_count, -1, dtype=np.int64)
+    renumber[used] = np.arange(used.size)
+    return SupportBody(kind="mesh", vertices=np.asarray(mesh.position[used], dtype=np.float64),
+                       triangles=renumber[mesh.triangle])
+
+
+def stored_support(config: SupportConfig | None, motion):
+    """What a trajectory stores of a support: (the ``TrajectoryWriter``'s ``support``
+    argument: its body, or True without one, or False without a support; time -> the
+    support's pose at that time, ``support_record.pose_of``, or None)."""
+    if config is None:
+        return False, lambda time: None
+    from rodsim.storage.support_record import pose_of
+
+    body = support_body(config.body)
+    return (True if body is None else body), lambda time: pose_of(motion.state(time))
+
+
 def inertial_patterns(mass, rest_position: np.ndarray, pivot: np.ndarray) -> np.ndarray:
     """(15, node_count, 6) consistent nodal loads M a_k of the body-frame field basis.
 

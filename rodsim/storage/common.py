@@ -198,11 +198,13 @@ def write_provenance(h5file, *, kind: str, schema_version: int, **attributes) ->
 
 
 @contextlib.contextmanager
-def open_input(path: str | os.PathLike, *, kind: str, schema_version: int, command: str):
+def open_input(path: str | os.PathLike, *, kind: str, schema_version: int, command: str,
+               oldest: int | None = None):
     """Open a rodsim HDF5 input for reading, refusing wrong kinds and newer schemas.
 
     ``command`` is the command that makes such a file, named in the fix
-    (e.g. ``"rodsim modes"``).
+    (e.g. ``"rodsim modes"``); ``oldest``: the oldest schema still read (default
+    ``schema_version``: older files are refused).
     """
     import h5py
 
@@ -224,7 +226,7 @@ def open_input(path: str | os.PathLike, *, kind: str, schema_version: int, comma
     try:
         with h5file:
             yield from _checked(h5file, path, kind=kind, schema_version=schema_version,
-                                command=command)
+                                command=command, oldest=oldest)
     except OSError as error:
         if error.errno is not None:  # a real I/O error of the consumer, not HDF5's
             raise
@@ -249,7 +251,8 @@ def _walk(h5file) -> None:
     h5file.visititems(visit)
 
 
-def _checked(h5file, path: Path, *, kind: str, schema_version: int, command: str):
+def _checked(h5file, path: Path, *, kind: str, schema_version: int, command: str,
+             oldest: int | None = None):
     """The body of ``open_input``: structure, kind and schema checks, then the file."""
     try:
         _walk(h5file)
@@ -269,7 +272,7 @@ def _checked(h5file, path: Path, *, kind: str, schema_version: int, command: str
             f"{path}: {kind} schema version {version} is newer than this rodsim reads "
             f"({schema_version}); upgrade rodsim or remake the file with {command}"
         )
-    if version < schema_version:
+    if version < (schema_version if oldest is None else oldest):
         raise InputError(
             f"{path}: {kind} schema version {version} is older than {schema_version}; "
             f"remake it with {command}"

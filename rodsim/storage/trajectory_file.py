@@ -1,12 +1,14 @@
 """The trajectory HDF5 file (``rodsim run``).
 
-Layout (schema 1)::
+Layout (schema 2; schema 1 files, without ``/support``, are still read)::
 
     /time               (T,) float64  s
     /node/position      (T, N, 3) float64  m, world positions
     /node/rotation      (T, N, 3) float64  rad, rotation vectors (axis * angle) of node frames
     /node/velocity      (T, N, 3) float64  m/s (only when the scenario stores it)
     /energy/<name>      (T,) float64  J: kinetic, strain, gravity, work, ...
+    /support/...        the moving support's pose per frame and its body to draw, when the
+                        scenario has a support (``rodsim.storage.support_record``)
     root attrs          kind="trajectory", schema_version, method, kernels (the code it
                         stepped with: numpy, numba, python), mode_count, dt, steps,
                         wall_time_s and cpu_time_s (the time-stepping loop only: wall
@@ -46,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rodsim.storage import support_record
 from rodsim.storage.common import (
     check_seal,
     check_writable_output,
@@ -57,7 +60,8 @@ from rodsim.storage.common import (
 )
 
 KIND = "trajectory"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: /support (pose per frame, body)
+OLDEST_READ = 1  # the oldest schema read_trajectory and open_trajectory accept
 MADE_BY = "rodsim run"
 PARTIAL_SUFFIX = ".partial"
 CHECKPOINT_SCALARS = ("step", "start_energy", "unconverged_steps", "iteration_count",
@@ -108,11 +112,15 @@ class TrajectoryWriter:
     file and renames it onto ``path``; an exception inside the block removes the
     temporary file and leaves an existing ``path`` untouched, unless ``keep_partial``
     was called first (then the partial file is kept, marked incomplete).
+
+    ``support``: True or a ``support_record.SupportBody`` stores the support's pose with
+    every frame (``append(..., support=pose)``) and the body, if one is given.
     """
 
     def __init__(self, path: str | Path, *, node_count: int, fields: tuple[str, ...] = (
             "position", "rotation"), energies: tuple[str, ...] = (), attributes: dict,
-            resume: ResumePoint | None = None) -> None:
+            resume: ResumePoint | None = None,
+            support: bool | support_record.SupportBody = False) -> None:
         import shutil
 
         import h5py
@@ -141,6 +149,7 @@ class TrajectoryWriter:
         chunk_frames = max(1, min(64, (1 << 20) // max(1, node_count * 24)))
         self.fields = fields
         self.energies = energies
+        self.support = support is not False
         self._sequence = 0
         try:
             # locking=False: the flock above marks the file as ours (HDF5's own would clash)
@@ -157,6 +166,8 @@ class TrajectoryWriter:
                 for name in energies:
                     self.h5.create_dataset(f"energy/{name}", shape=(0,), maxshape=(None,),
                                            dtype="f8", chunks=(1024,))
+                if self.support:
+                    support_record.create(self.h5, None if support is True else support)
                 self.frame_count = 0
             else:
                 self.h5 = h5py.File(self.temporary, "r+", locking=False)
@@ -176,10 +187,15 @@ class TrajectoryWriter:
         self._buffer_time = np.empty(chunk_frames)
         self._buffer = {name: np.empty((chunk_frames, node_count, 3)) for name in fields}
         self._buffer_energy = {name: np.empty(chunk_frames) for name in energies}
+        self._buffer_pose = {name: np.empty((chunk_frames, 3)) for name in (
+            support_record.POSE_NAMES if self.support else ())}
 
     def append(self, time: float, *, energy: dict[str, float] | None = None,
+               support: tuple[np.ndarray, np.ndarray] | None = None,
                **arrays: np.ndarray) -> None:
-        """Store one frame: ``arrays`` maps each field name to its (N, 3) array.
+        """Store one frame: ``arrays`` maps each field name to its (N, 3) array;
+        ``support`` is the support's (rotation vector, translation) (``pose_of``), given
+        when the writer stores a support.
 
         Frames are copied into a buffer of one HDF5 chunk and written a chunk at a time
         (a resize and write per frame costs more than a fast step); ``flush`` and
@@ -193,6 +209,9 @@ class TrajectoryWriter:
             self._buffer[name][slot] = arrays[name]
         for name in self.energies:
             self._buffer_energy[name][slot] = (energy or {})[name]
+        if self.support:
+            for name, value in zip(support_record.POSE_NAMES, support, strict=True):
+                self._buffer_pose[name][slot] = value
         self._buffer_count += 1
         self.frame_count += 1
 
@@ -212,6 +231,10 @@ class TrajectoryWriter:
             dataset = self.h5[f"energy/{name}"]
             dataset.resize((stop,))
             dataset[start:stop] = self._buffer_energy[name][:count]
+        for name, buffer in self._buffer_pose.items():
+            dataset = self.h5[name]
+            dataset.resize((stop, 3))
+            dataset[start:stop] = buffer[:count]
         self._buffer_count = 0
 
     def _datasets(self):
@@ -220,6 +243,8 @@ class TrajectoryWriter:
             yield self.h5[f"node/{name}"]
         for name in self.energies:
             yield self.h5[f"energy/{name}"]
+        for name in support_record.POSE_NAMES if self.support else ():
+            yield self.h5[name]
 
     def checkpoint(self, checkpoint) -> None:
         """Store a ``simulate.Checkpoint`` taken after the frames appended so far, in the
@@ -470,6 +495,8 @@ class Trajectory:
         energy: name -> (T,) J.
         node_velocity: (T, N, 3) m/s, or None when not stored.
         attributes: the root attributes (method, mode_count, dt, steps, wall_time_s, ...).
+        support: the moving support's pose per frame and body
+            (``support_record.SupportTrack``), or None without a support.
     """
 
     time: np.ndarray
@@ -478,6 +505,7 @@ class Trajectory:
     energy: dict[str, np.ndarray] = field(default_factory=dict)
     attributes: dict = field(default_factory=dict)
     node_velocity: np.ndarray | None = None
+    support: support_record.SupportTrack | None = None
 
     @property
     def complete(self) -> bool:
@@ -506,9 +534,15 @@ def read_trajectory(path: str | Path, *, graph=None, frames: slice | None = None
     With ``graph`` given, refuses a trajectory that was computed on another graph.
     """
     frames = frames if frames is not None else slice(None)
-    with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY) as h5:
+    with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY,
+                    oldest=OLDEST_READ) as h5:
         attributes = _attributes_for(h5, path, graph)
         node = h5["node"]
+        support = support_record.read(h5)
+        if support is not None:
+            support = support_record.SupportTrack(body=support.body,
+                                                  rotation=support.rotation[frames],
+                                                  translation=support.translation[frames])
         return Trajectory(
             time=h5["time"][frames],
             node_position=node["position"][frames],
@@ -516,6 +550,7 @@ def read_trajectory(path: str | Path, *, graph=None, frames: slice | None = None
             energy={k: v[frames] for k, v in h5["energy"].items()} if "energy" in h5 else {},
             attributes=attributes,
             node_velocity=node["velocity"][frames] if "velocity" in node else None,
+            support=support,
         )
 
 
@@ -524,7 +559,8 @@ class TrajectoryFrames:
 
     Made by ``open_trajectory``; valid inside its ``with`` block. ``time`` (T,) s and
     ``attributes`` are read at once; ``read(frames)`` reads positions (n, N, 3) m and
-    rotation vectors (n, N, 3) rad (or None when not stored) of a slice or index array.
+    rotation vectors (n, N, 3) rad (or None when not stored) of a slice or index array;
+    ``support`` the support's pose of every frame and its body (or None), read at once.
     """
 
     def __init__(self, h5, attributes: dict) -> None:
@@ -534,6 +570,7 @@ class TrajectoryFrames:
         self.frame_count = int(self.time.shape[0])
         self.node_count = int(self._node["position"].shape[1])
         self.has_rotation = "rotation" in self._node
+        self.support = support_record.read(h5)
 
     def read(self, frames: slice | np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Positions and rotation vectors of ``frames`` (a slice, or sorted unique indices)."""
@@ -547,6 +584,7 @@ class TrajectoryFrames:
 @contextlib.contextmanager
 def open_trajectory(path: str | Path, *, graph=None):
     """Open a trajectory lazily; yields ``TrajectoryFrames``. Same checks as ``read_trajectory``."""
-    with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY) as h5:
+    with open_input(path, kind=KIND, schema_version=SCHEMA_VERSION, command=MADE_BY,
+                    oldest=OLDEST_READ) as h5:
         attributes = _attributes_for(h5, path, graph)
         yield TrajectoryFrames(h5, attributes)

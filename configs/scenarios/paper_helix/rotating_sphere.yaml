@@ -13,6 +13,8 @@ support:
     rate: 3.14159265358979
     center: [0.0, 0.0, 0.0]
     profile: {smooth_ramp: {start: 0.0, duration: 1.0}}
+  # the sphere of swinging_sphere.yaml, drawn by rodsim render (node 0 is on its surface)
+  body: {sphere: {radius: 0.036, center: [0.0, 0.0, -0.03]}}
 damping: {mass: 1.0, stiffness: 0.0}
 time: {dt: 0.0333333333333333, duration: 8.0}
 method: modal_warping

@@ -13,6 +13,8 @@ support:
     rate: 1.645
     center: [0.0, 0.0, -0.03]
     profile: {sine: {frequency: 0.5, phase: 0.0}}
+  # the sphere itself, drawn by rodsim render (node 0 at (0.02, 0, 0) is on its surface)
+  body: {sphere: {radius: 0.036, center: [0.0, 0.0, -0.03]}}
 damping: {mass: 1.0, stiffness: 0.0}
 time: {dt: 0.0333333333333333, duration: 8.0}
 method: modal_warping
