@@ -9,7 +9,7 @@ render:
                             # any subset; the rest is fitted to the whole trajectory
   background: [1, 1, 1]     # colours: [r, g, b] in 0..1 or "#rrggbb"
   colours: {rod: "#d9622b", stripe: "#1f2a44", mesh: "#8fb3d9", ghost: "#7a7a7a",
-            floor: "#d8d8d8", floor_alt: "#c4c4c4", body: "#a9a39a"}
+            floor: "#d8d8d8", floor_alt: "#c4c4c4", body: "#948a7e"}
   ghost_opacity: 0.35
   floor: true
   shadows: true
@@ -55,7 +55,7 @@ class Colours:
     ghost: Colour = hex_colour("#7a7a7a")
     floor: Colour = hex_colour("#d8d8d8")
     floor_alt: Colour = hex_colour("#c4c4c4")
-    body: Colour = hex_colour("#a9a39a")  # the support body: a warm neutral grey
+    body: Colour = hex_colour("#948a7e")  # the support body: a warm neutral grey
 
 
 @dataclass(frozen=True)

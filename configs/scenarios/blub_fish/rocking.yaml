@@ -10,10 +10,10 @@ support:
     rate: 0.8
     center: [1.682, -0.315, -0.016]
     profile: {sine: {frequency: 0.4, phase: 0.0}}
-  # the base plate, drawn by rodsim render: 1 cm thick (along y, the mesh's up), centred
-  # under the clamped vertices' centroid, their extent (0.028 x 0.130 m in x, z) plus 4 cm
-  # a side, its top 2 mm below the lowest of them (y -0.3181) so the rods stand on it
-  body: {box: {size: [0.108, 0.01, 0.21], center: [1.682, -0.3251, -0.016]}}
+  # the base plate, drawn by rodsim render: 2 cm thick (along y, the mesh's up), centred
+  # under the clamped vertices' centroid, their extent (0.028 x 0.130 m in x, z) plus
+  # 10 cm a side, its top 2 mm below the lowest of them (y -0.3181) so the rods stand on it
+  body: {box: {size: [0.228, 0.02, 0.33], center: [1.682, -0.3301, -0.016]}}
 damping: {mass: 1.0, stiffness: 0.0}
 time: {dt: 0.0333333333333333, duration: 10.0}
 method: modal_warping

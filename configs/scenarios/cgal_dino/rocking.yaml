@@ -11,10 +11,10 @@ support:
     rate: 0.8
     center: [-0.195, 0.112, -0.713]
     profile: {sine: {frequency: 0.4, phase: 0.0}}
-  # the base plate, drawn by rodsim render: 1 cm thick, centred under the clamped
-  # vertices' centroid, their extent (0.225 x 0.011 m) plus 4 cm a side, its top 2 mm
+  # the base plate, drawn by rodsim render: 2 cm thick, centred under the clamped
+  # vertices' centroid, their extent (0.225 x 0.011 m) plus 10 cm a side, its top 2 mm
   # below the lowest of them (z -0.7158) so the 8 mm rods stand on it
-  body: {box: {size: [0.305, 0.091, 0.01], center: [-0.195, 0.112, -0.7228]}}
+  body: {box: {size: [0.425, 0.211, 0.02], center: [-0.195, 0.112, -0.7278]}}
 damping: {mass: 1.0, stiffness: 0.0}
 time: {dt: 0.0333333333333333, duration: 10.0}
 method: modal_warping
