@@ -54,7 +54,7 @@ CORE_SRC   := $(wildcard rodsim/config/*.py rodsim/storage/common.py rodsim/erro
 BUILD_SRC  := $(CORE_SRC) $(call py_in,rodsim/geometry) rodsim/storage/graph_file.py
 MODES_SRC  := $(call py_in,rodsim/fem rodsim/modal) rodsim/storage/modes_file.py
 RUN_SRC    := $(call py_in,rodsim/scene rodsim/methods $(wildcard rodsim/methods/*/)) \
-                rodsim/simulate.py rodsim/rotations.py rodsim/storage/trajectory_file.py
+                rodsim/simulate.py rodsim/rotations.py rodsim/storage/trajectory_file.py rodsim/storage/support_record.py
 RENDER_SRC := $(wildcard rodsim/render/*.py rodsim/render/shaders/* rodsim/commands/render.py)
 
 .SECONDEXPANSION:
