@@ -1,6 +1,7 @@
 """The stability sweep of ``make report`` (issue 7, item 4).
 
     python pipelines/report_stability.py evaluate --out outputs/report   # -> stability.csv
+    python pipelines/report_stability.py run --method modal_chain --out /tmp/sweep  # one method
 
 The cases (``stability_cases``, written by ``report_sweep.py cases``) vary one factor
 at a time around a baseline: the paper rod (32 nodes, 8 modes) under gravity 9.8 m/s^2,
@@ -381,12 +382,77 @@ def evaluate(out: Path) -> None:
     print(f"{path}: {len(rows)} runs, {len(failed)} failed, {len(unexplained)} unexplained")
 
 
+def run_method(out: Path, method: str, timeout: int, only: str | None) -> None:
+    """Write and run one method's cases (and their small-dt runs) as ``make report`` does
+    (``rodsim build / modes / run``), then print their rows; ``only``: a substring of the
+    axis or value labels to keep. Run outputs go to ``out`` (not the report's)."""
+    import os
+    import subprocess
+
+    from report_common import ROOT, write_if_changed
+
+    rodsim = str(Path(sys.executable).with_name("rodsim"))
+    pairs = [p for p in _pairs() if p[2] == method
+             and (only is None or only in p[0] or only in p[1])]
+    done: set[str] = set()
+    rows = []
+    for axis, label, _, case, small in pairs:
+        for run in (case, small):
+            if run.name in done:
+                continue
+            done.add(run.name)
+            structure = out / "structures" / f"{run.structure.name}.yaml"
+            write_if_changed(structure, run.structure.text)
+            scenario = out / "cases" / f"{run.name}.yaml"
+            write_if_changed(scenario, run.scenario)
+            graph = out / "graphs" / f"{run.structure.name}.h5"
+            modes = out / "modes" / f"{run.structure.name}.h5"
+            for path, command in ((graph, [rodsim, "build", "--config", str(structure)]),
+                                  (modes, [rodsim, "modes", str(graph), "--config",
+                                           str(structure)])):
+                if not path.exists():
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    subprocess.run([*command, "-o", str(path)], check=True, cwd=ROOT,
+                                   capture_output=True)
+            runs = out / "runs"
+            runs.mkdir(parents=True, exist_ok=True)
+            (runs / f"{run.name}.h5").unlink(missing_ok=True)
+            with (runs / f"{run.name}.log").open("w") as log:
+                try:
+                    rc = subprocess.run(
+                        [rodsim, "run", str(scenario), "--graph", str(graph), "--modes",
+                         str(modes), "-o", str(runs / f"{run.name}.h5")], cwd=ROOT,
+                        stdout=log, stderr=subprocess.STDOUT, timeout=timeout,
+                        env={**os.environ, "RODSIM_BACKGROUND_COMPILE": "0"}).returncode
+                except subprocess.TimeoutExpired:
+                    rc = 124
+            (runs / f"{run.name}.rc").write_text(f"{rc}\n")
+        row = evaluate_case(out, axis, label, case, small)
+        row["cause"] = "" if row["passed"] is not False else cause_of(row)
+        rows.append(row)
+        print(f"{axis:14s} {label:26s} passed={row['passed']!s:5s} "
+              f"failed={','.join(failed_criteria(row)) or '-':12s} exit={row['exit']} "
+              f"small_dt_complete={row.get('small_dt_complete')} "
+              f"{row.get('message', '')[:110]}", flush=True)
+    passed = sum(r["passed"] is True for r in rows)
+    refused = sum(r["passed"] is None for r in rows)
+    print(f"{method}: {passed} of {len(rows)} passed, {refused} refused")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("action", choices=("evaluate",))
+    parser.add_argument("action", choices=("evaluate", "run"))
     parser.add_argument("--out", type=Path, default=Path("outputs/report"))
+    parser.add_argument("--method", help="run: the method whose cases to run")
+    parser.add_argument("--only", help="run: keep the cases whose axis or value has this")
+    parser.add_argument("--timeout", type=int, default=300, help="run: seconds per run")
     args = parser.parse_args(argv)
-    evaluate(args.out)
+    if args.action == "run":
+        if not args.method:
+            parser.error("run needs --method")
+        run_method(args.out, args.method, args.timeout, args.only)
+    else:
+        evaluate(args.out)
     return 0
 
 

@@ -14,6 +14,7 @@ from rodsim.methods.chain.structure import RodChain
 
 _DEGENERATE = 1e-6  # relative eigenvalue gap below which two modes are one degenerate pair
 _RITZ_DROP = 1e-6  # static shapes already in the span of the modes (relative M-norm)
+_UNCOUPLED = 1e-12  # twist-bending mass coupling (relative) that is rounding: a straight rod
 
 
 @dataclass(frozen=True, eq=False)
@@ -115,17 +116,14 @@ def chain_modes(chain: RodChain, mode_count: int | None, *,
         size = 3 * (edges.stop - edges.start)
         k_diag = stiffness[edges].ravel()
         m_tree = mass[tree, :size, :size]
-        eigenvalue, vectors = _generalized_eigh(k_diag, m_tree)
-        count = size if mode_count is None else min(int(mode_count), size)
-        while count < size and eigenvalue[count] <= eigenvalue[count - 1] * (1 + _DEGENERATE):
-            count += 1  # keep a degenerate pair (a round rod's two bending planes) whole
-        basis = vectors[:, :count]
         extra = [s[tree_modes[tree]:tree_modes[tree + 1]] / k_diag for s in statics]
         extra = [shape for shape in extra if np.any(shape)]
-        if extra and count < size:
-            basis, eigenvalue_t = _ritz(basis, extra, k_diag, m_tree)
+        groups = _uncoupled_twist(m_tree)
+        if groups is None:
+            basis, eigenvalue_t, count = _tree_basis(k_diag, m_tree, extra, mode_count)
         else:
-            eigenvalue_t = eigenvalue[:count]
+            basis, eigenvalue_t, count = _split_basis(k_diag, m_tree, extra, mode_count,
+                                                      groups)
         basis = _canonical_signs(basis)
         blocks.append(basis.reshape(edges.stop - edges.start, 3, -1))
         values.append(eigenvalue_t)
@@ -137,6 +135,91 @@ def chain_modes(chain: RodChain, mode_count: int | None, *,
     return ChainBasis(theta=out, eigenvalue=np.concatenate(values),
                       tree_modes=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
                       vibration_count=np.array(vibration))
+
+
+def _tree_basis(k_diag: np.ndarray, mass: np.ndarray, shapes: list[np.ndarray],
+                mode_count: int | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """(basis (n, r), eigenvalues (r,), vibration count) of one tree: its lowest modes
+    (a degenerate pair cut by the count kept whole) plus ``shapes`` by Rayleigh-Ritz."""
+    size = k_diag.size
+    eigenvalue, vectors = _generalized_eigh(k_diag, mass)
+    count = _count(eigenvalue, mode_count)
+    if shapes and count < size:
+        basis, values = _ritz(vectors[:, :count], shapes, k_diag, mass)
+        return basis, values, count
+    return vectors[:, :count], eigenvalue[:count], count
+
+
+def _count(eigenvalue: np.ndarray, mode_count: int | None) -> int:
+    """How many of the ascending ``eigenvalue`` to keep for ``mode_count`` (None: all)."""
+    size = eigenvalue.size
+    count = size if mode_count is None else min(int(mode_count), size)
+    while count < size and eigenvalue[count] <= eigenvalue[count - 1] * (1 + _DEGENERATE):
+        count += 1  # keep a degenerate pair (a round rod's two bending planes) whole
+    return count
+
+
+def _uncoupled_twist(mass: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """(twist joint DOFs, bending joint DOFs) of a tree whose rest mass does not couple
+    them (a straight rod: K is diagonal, so then neither does the eigenproblem), else None.
+    The coupling there is rounding at most (exactly 0 along a world axis); it is zeroed in
+    ``mass`` (in place)."""
+    twist = np.arange(0, mass.shape[0], 3)
+    bending = np.setdiff1d(np.arange(mass.shape[0]), twist)
+    if not twist.size or not bending.size:
+        return None
+    diagonal = np.sqrt(np.diag(mass))
+    coupling = mass[np.ix_(twist, bending)]
+    if np.any(np.abs(coupling) > _UNCOUPLED * np.outer(diagonal[twist], diagonal[bending])):
+        return None
+    mass[np.ix_(twist, bending)] = 0.0
+    mass[np.ix_(bending, twist)] = 0.0
+    return twist, bending
+
+
+def _split_basis(k_diag: np.ndarray, mass: np.ndarray, shapes: list[np.ndarray],
+                 mode_count: int | None, groups) -> tuple[np.ndarray, np.ndarray, int]:
+    """``_tree_basis`` of a tree whose twist and bending DOFs are uncoupled (``groups``):
+    each group's modes and static shapes apart, so that every column is pure twist or
+    pure bending, exactly. Computed together, the eigensolver and the Ritz step mix them
+    by 1e-12 (measured on the paper rod), enough to start the bending of a rod under an
+    axial end torque beyond the one it buckles at (3 turns: growth 26/s measured) from
+    rounding; the straight rod of the full model stays straight there, as a perfect rod
+    does. The columns are merged in ascending order of their eigenvalues."""
+    size = k_diag.size
+    values, vectors, owner = [], [], []
+    for group, index in enumerate(groups):
+        eigenvalue, vector = _generalized_eigh(k_diag[index], mass[np.ix_(index, index)])
+        full = np.zeros((size, index.size))
+        full[index] = vector
+        values.append(eigenvalue)
+        vectors.append(full)
+        owner.append(np.full(index.size, group))
+    order = np.argsort(np.concatenate(values), kind="stable")
+    eigenvalue = np.concatenate(values)[order]
+    vectors = np.hstack(vectors)[:, order]
+    owner = np.concatenate(owner)[order]
+    count = _count(eigenvalue, mode_count)
+    if not shapes or count == size:
+        return vectors[:, :count], eigenvalue[:count], count
+    bases, results = [], []
+    for group, index in enumerate(groups):
+        kept = owner[:count] == group
+        modes = vectors[:, :count][:, kept]
+        parts = []
+        for shape in shapes:
+            part = np.zeros(size)
+            part[index] = shape[index]
+            if np.any(part):
+                parts.append(part)
+        if parts and modes.shape[1] < index.size:
+            basis, value = _ritz(modes, parts, k_diag, mass)
+        else:
+            basis, value = modes, eigenvalue[:count][kept]
+        bases.append(basis)
+        results.append(value)
+    order = np.argsort(np.concatenate(results), kind="stable")
+    return np.hstack(bases)[:, order], np.concatenate(results)[order], count
 
 
 def _generalized_eigh(k_diag: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -251,6 +251,37 @@ def _broyden(tree_modes, inverse, change, residual_change, hy, sh):
 
 
 @kernel
+def _cap_predictor(theta_modes, tree_edges, tree_modes, v, a, a1, dt, beta, max_turn,
+                   increment):
+    """Shorten the predictor a1 (M,) in place so that its step increment q1 - q = dt v +
+    dt^2 ((1/2 - beta) a + beta a1) turns no joint by more than ``max_turn`` rad (the
+    increment scaled; a1 unchanged when it turns none that far). Returns the factor.
+
+    The extrapolated acceleration, a1 = a or q1 = q + dt v throw the stiff, light
+    coordinates (a round rod's torsion: omega dt up to 100 at dt = 1/30) far off after a
+    sudden load: measured on the paper rod under a 0.1-turn end torque, 142 rad a joint at
+    the second step, which ``_step``'s updates of at most ``max_turn`` cannot undo, and
+    whose iterates pass the joint angles 2 pi k where J_l is singular (bending grows there
+    from rounding: C6 of the stability sweep). ``increment`` (M,): scratch."""
+    turn = 0.0
+    for k in range(a1.size):
+        increment[k] = dt * v[k] + dt * dt * ((0.5 - beta) * a[k] + beta * a1[k])
+    for tree in range(tree_edges.size - 1):
+        k0 = tree_modes[tree]
+        m = tree_modes[tree + 1] - k0
+        for e in range(tree_edges[tree], tree_edges[tree + 1]):
+            x, y, z = joint_vector(theta_modes, e, k0, m, increment)
+            turn = max(turn, x * x + y * y + z * z)
+    turn = math.sqrt(turn)
+    if not turn > max_turn:
+        return 1.0
+    factor = max_turn / turn
+    for k in range(a1.size):
+        a1[k] = ((factor * increment[k] - dt * v[k]) / (dt * dt) - (0.5 - beta) * a[k]) / beta
+    return factor
+
+
+@kernel
 def _step(structure, q, v, a, dt, settings, iterations, node_force, node_torque, follower,
           has_follower, turning_loads, both_predictors, inverse_in, have_inverse,
           position0, have_position0, views, out, inverse, position1, a_before,
@@ -312,6 +343,8 @@ def _step(structure, q, v, a, dt, settings, iterations, node_force, node_torque,
     if both_predictors:
         for k in range(mode_count):
             a1[k] = -(0.5 - beta) / beta * a[k]
+        _cap_predictor(theta_modes, tree_edges, tree_modes, v, a, a1, dt, beta, max_turn,
+                       update)
         neutral, scale = _residual(structure, q, v, a, a1, dt, settings, node_force,
                                    node_torque, follower, has_follower, yes, arrays)
         copy1(accepted, a1)
@@ -321,6 +354,7 @@ def _step(structure, q, v, a, dt, settings, iterations, node_force, node_torque,
             a1[k] = 2.0 * a[k] - a_before[k]
     else:
         copy1(a1, a)
+    _cap_predictor(theta_modes, tree_edges, tree_modes, v, a, a1, dt, beta, max_turn, update)
     size, scale_a = _residual(structure, q, v, a, a1, dt, settings, node_force, node_torque,
                               follower, has_follower, yes, arrays)
     used += 1
