@@ -389,6 +389,53 @@ def test_axial_tip_torque_twists_by_t_l_over_gj(tmp_path, paper):
     np.testing.assert_allclose(frames[-1].arrays["position"], stepper.rest, atol=1e-9)
 
 
+@pytest.fixture(scope="module")
+def paper16(tmp_path_factory):
+    """The paper rod with the stability sweep's 16 modes of its twist cases."""
+    return _structure(tmp_path_factory.mktemp("paper16"),
+                      ROD.replace("NODES", "32").replace("count: 8", "count: 16"))
+
+
+@pytest.mark.parametrize("turns", [3, 10])
+def test_sudden_end_torque_of_turns_twists_by_t_l_over_gj(tmp_path, paper16, turns):
+    """The stability sweep's twist cases (a world tip torque about the rod axis, applied
+    at t = 0, dt = 1/30 s): settled, the rod is twisted by T L / (G J) (exact for the
+    chain: its joint lengths add up to L) and stays straight, every step converged. The
+    old code's predictor threw the torsion coordinates 142 rad a joint off after the first
+    step and its energy ran away at step 16; the straight rod's basis mixed bending into
+    the twist by 1e-12, which grows at 26/s beyond the buckling torque (T L / EI = 12.6 at
+    3 turns), so the straight state is kept only by its exact symmetry."""
+    torque = turns * 2.0 * math.pi * GJ / L
+    stepper, result, frames = _run(tmp_path, *paper16, _scene(
+        f"{{point: [{{nodes: [31], torque: [{torque!r}, 0, 0], frame: world}}]}}",
+        damping=20.0, duration=3.0))
+    joints = stepper.pose(result.state.q).rotation
+    assert joints[:, 0].sum() == pytest.approx(2.0 * math.pi * turns, rel=1e-6)
+    assert np.all(joints[:, 1:] == 0.0)
+    np.testing.assert_allclose(frames[-1].arrays["position"], stepper.rest, atol=1e-12)
+    assert stepper.unconverged_steps == 0
+
+
+@pytest.mark.parametrize("case", ["gravity_1000", "tip_load_50"])
+def test_sudden_extreme_loads_settle_on_the_elastica(tmp_path, paper, case):
+    """Gravity 1000 m/s^2 (w L^3 / E I = 800, the rod hangs nearly straight down) and a
+    tip load P L^2 / E I = 50, applied at t = 0, dt = 1/30 s, 8 modes: every step
+    converges and the settled tip is on the elastica. Measured 8.9e-3 L (every joint DOF:
+    4.6e-3 L, the 31 links' own error where the clamp's bending layer (E I / w)^(1/3) is 3
+    links long) and 4.6e-4 L. The old code's energy ran away at step 32 under gravity 1000."""
+    loads, reference, limit = {
+        "gravity_1000": ("{gravity: [0, -1000.0, 0]}", {"weight_per_length": WEIGHT * 1000},
+                         1.2e-2),
+        "tip_load_50": (f"{{point: [{{nodes: [31], force: [0, {-50 * EI / L**2!r}, 0]}}]}}",
+                        {"tip_force": (0.0, -50 * EI / L**2)}, 1e-3)}[case]
+    stepper, _, frames = _run(tmp_path, *paper, _scene(loads, damping=4.0, duration=8.0),
+                              fields=("position", "velocity"))
+    tip = frames[-1].arrays["position"][-1]
+    assert np.linalg.norm(tip[:2] - cantilever(L, EI, **reference).tip) < limit * L
+    assert np.linalg.norm(frames[-1].arrays["velocity"][-1]) < 1e-3  # m/s: settled
+    assert stepper.unconverged_steps == 0
+
+
 def test_rectangular_section_bends_with_each_axis_rigidity(tmp_path):
     """Small tip forces along the section's width and height: deflections P L^3 / (3 E I)
     times the chain's exact discrete factor 1 + 1 / (2 n^2) + 3 / (2 n^3), with I_z
