@@ -39,9 +39,10 @@ are damped out; 1 is the energy-conserving average-acceleration rule). Each step
 for its acceleration by Newton iterations on the exact residual (``solver.tolerance``;
 at most ``solver.iterations`` updates, ``iterations_per_step`` counts the residual
 evaluations), from the acceleration extrapolated from the last two steps
-(``State.previous_q_ddot``). The matrix holds the inertia, damping, gyroscopic, elastic
-and geometric terms and is renewed while convergence is slow (an update shrinking the
-residual less than tenfold, ``REFRESH``); between renewals it is carried from step
+(``State.previous_q_ddot``), shortened to turn no joint more than MAX_TURN. The matrix
+holds the inertia, damping, gyroscopic, elastic and geometric terms and is renewed
+while convergence is slow (an update shrinking the residual less than tenfold,
+``REFRESH``); between renewals it is carried from step
 to step (inverted, in ``State.solver_matrix``, so that a resumed run repeats the
 uninterrupted one) and corrected by Broyden's secant updates; updates are shortened where
 they would turn a joint far or fail to lower the residual; a step that still does not
