@@ -192,13 +192,14 @@ CAUSES: tuple[tuple[str, tuple[str, ...], str, Callable[[dict], bool], str], ...
     ("C2", (*WARPING, "modal_chain"), "finite",
      lambda r: "ran away" in r.get("message", "") and r.get("small_dt_complete") is True,
      "The step's Newton iteration does not converge once one step turns nodes by about a "
-     "radian or more (modal_warping: the end-of-step force rotation, 8 iterations; "
-     "modal_chain: its generalized-alpha residual, even after halving the step down to "
-     "dt / 16). Gravity 1000 turns the tip by 1.8-1.9 rad in the first step (measured; "
-     "modal_chain's iteration fails from step 5 on, its joints folding to pi); the sudden "
-     "3-turn torque with gravity swings the 72 Hz torsion mode between 0 and 6 turns from "
-     "step to step, which turns gravity in the node frames. The unconverged step is kept "
-     "and the energy grows; the same case at dt 1e-3 s completes."),
+     "radian or more (modal_warping: the end-of-step force rotation, 8 iterations). "
+     "Gravity 1000 turns the tip by 1.8-1.9 rad in the first step (measured). modal_chain "
+     "completes gravity 1000 since its predictor is capped to the Newton update's largest "
+     "joint turn (newton._cap_predictor); the sudden 3-turn torque with gravity, which "
+     "swings the 72 Hz torsion mode between 0 and 6 turns from step to step and so turns "
+     "gravity in the node frames, still leaves every step short of its tolerance at "
+     "dt = 1/30. The unconverged step is kept and the energy grows; the same case at "
+     "dt 1e-3 s completes."),
     ("C3", ("modal_warping_explicit",), "energy",
      lambda r: abs(_number(r.get("model_energy_balance"))) <= 1e-9,
      "The explicit method rotates the loads by the frames of the step's start: the lagging "
@@ -220,10 +221,13 @@ CAUSES: tuple[tuple[str, tuple[str, ...], str, Callable[[dict], bool], str], ...
      "exceeds the work by 11.7 times the work at spectral_radius 0.5, by 0 at 1 (Newmark)."),
     ("C6", ("modal_chain",), "finite",
      lambda r: "ran away" in r.get("message", "") and r.get("small_dt_complete") is False,
-     "modal_chain diverges within 16 to 32 steps at every dt tried (1/30, 1/300, 1e-3 s) "
-     "under an end torque about the rod axis (0.1 to 10 turns): after a fixed number of "
-     "steps, not a fixed time, so it is numerical, not the whirling a dead axial torque can "
-     "cause in a real rod. Reported to the method's author."),
+     "modal_chain diverged within 16 to 32 steps at every dt under an end torque about the "
+     "rod axis (0.1 to 10 turns) until its predictor was capped: the extrapolated "
+     "acceleration put the stiff, light torsion coordinates 142-711 rad a joint from the "
+     "solution, more than Newton's 0.5 rad-an-update turn limit could bring back, and "
+     "rounding-level bending in the torsion modes seeded the buckling a dead end torque "
+     "past T L / E I = 8.99 causes (the basis now keeps a straight rod's twist and bending "
+     "apart). A case listed here is a new instance."),
 )
 
 

@@ -158,16 +158,34 @@ def energy_excess(mechanical: np.ndarray, work: np.ndarray) -> EnergyCheck:
     return EnergyCheck(excess=float(np.max(excess)), scale=scale)
 
 
+def unwrapped_rotations(rotations: np.ndarray) -> np.ndarray:
+    """(T, P, 3) rotation vectors made continuous in time: each frame's vector, a rotation
+    by |w| about w / |w|, replaced by the equivalent one (|w| + 2 pi k) along the same
+    axis nearest the frame before's. A method that stores vectors of at most pi (a frame's
+    rotation, as modal_chain does) then gives the accumulated turn of a node turning about
+    a fixed axis: 10 turns, not 10 turns modulo one."""
+    out = np.array(rotations, dtype=np.float64)
+    for t in range(1, out.shape[0]):
+        angle = np.linalg.norm(out[t], axis=-1)
+        turning = angle > 0.0
+        axis = np.where(turning[:, None], out[t] / np.where(turning, angle, 1.0)[:, None], 0.0)
+        along = np.einsum("pk,pk->p", axis, out[t - 1])
+        k = np.round((along - angle) / (2.0 * np.pi))
+        out[t] = np.where(turning[:, None], (angle + 2.0 * np.pi * k)[:, None] * axis, out[t])
+    return out
+
+
 def point_load_work(positions: np.ndarray, rotations: np.ndarray | None, nodes: np.ndarray,
                     force: np.ndarray, torque: np.ndarray) -> np.ndarray:
     """(T,) work (J) of constant dead loads on ``nodes`` (P,): ``force`` (P, 3) N through the
     displacements of ``positions`` (T, N, 3) m from frame 0, plus ``torque`` (P, 3) N m
-    through the rotation vectors (T, N, 3) rad (exact for rotation about a fixed axis)."""
+    through the rotation vectors (T, N, 3) rad, made continuous (``unwrapped_rotations``;
+    exact for rotation about a fixed axis)."""
     moved = positions[:, nodes] - positions[:1, nodes]
     work = np.einsum("tpk,pk->t", moved, force)
     if rotations is not None and np.any(torque):
-        turned = rotations[:, nodes] - rotations[:1, nodes]
-        work = work + np.einsum("tpk,pk->t", turned, torque)
+        turns = unwrapped_rotations(rotations[:, nodes])
+        work = work + np.einsum("tpk,pk->t", turns - turns[:1], torque)
     return work
 
 

@@ -151,6 +151,22 @@ def test_point_load_work_of_a_force_and_a_torque_about_a_fixed_axis():
     np.testing.assert_allclose(work, [0.0, 0.2 + 0.5, 0.6 + 2.0], rtol=1e-12)
 
 
+def test_torque_work_counts_whole_turns_of_rotation_vectors_stored_within_pi():
+    """A node turning 10 turns about an oblique axis, stored as the rotation vectors of its
+    frames (at most pi, as modal_chain stores them): the torque's work is T . axis times
+    the whole accumulated angle, 20 pi T, not that modulo 2 pi."""
+    axis = np.array([1.0, 2.0, -2.0]) / 3.0
+    angle = np.linspace(0.0, 20.0 * np.pi, 401)  # 0.157 rad a frame
+    wrapped = np.angle(np.exp(1j * angle))  # in (-pi, pi]
+    rotations = np.zeros((angle.size, 1, 3))
+    rotations[:, 0] = wrapped[:, None] * axis
+    assert np.abs(rotations).max() <= np.pi
+    torque = np.array([[0.3, -0.2, 0.1]])
+    work = compare.point_load_work(np.zeros((angle.size, 1, 3)), rotations, np.array([0]),
+                                   np.zeros((1, 3)), torque)
+    np.testing.assert_allclose(work, angle * float(torque[0] @ axis), rtol=0, atol=1e-12)
+
+
 # -- the command -------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def rod(tmp_path_factory):
