@@ -225,9 +225,10 @@ CAUSES: tuple[tuple[str, tuple[str, ...], str, Callable[[dict], bool], str], ...
      "rod axis (0.1 to 10 turns) until its predictor was capped: the extrapolated "
      "acceleration put the stiff, light torsion coordinates 142-711 rad a joint from the "
      "solution, more than Newton's 0.5 rad-an-update turn limit could bring back, and "
-     "rounding-level bending in the torsion modes seeded the buckling a dead end torque "
-     "past T L / E I = 8.99 causes (the basis now keeps a straight rod's twist and bending "
-     "apart). A case listed here is a new instance."),
+     "rounding-level bending in the torsion modes seeded the buckling so large a dead end "
+     "torque causes (3 turns is T L / E I = 12.6; nonlinear_full kicked by 1e-6 rad/s "
+     "buckles too; the basis now keeps a straight rod's twist and bending apart). A case "
+     "listed here is a new instance."),
 )
 
 
