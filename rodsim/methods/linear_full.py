@@ -3,13 +3,21 @@
 M u'' + C u' + K u = F(t) on the free DOFs, stepped by generalized-alpha
 (``solver.spectral_radius``; Newmark's average acceleration at 1). Follower loads act in
 the rest orientation of the nodes (small deformation). With a moving support the run is
-in the body's frame with its inertial loads, the Coriolis force -2 M (omega x v) at
-the velocity of the step's start and the first-order stiffness of its Euler and
-centrifugal loads, -sum_k c_k (K_G,k - S_k) u (``rodsim.scene.spin_stiffness``), at the
-displacement extrapolated to the step's end (u + dt v + dt^2 a / 2: O(dt^3), explicit, so
-the Newmark matrix is factorized once): on the Southwell scene within 0.1% of
-Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise (-58% flapwise at 2 omega_1
-without it). ``work`` is the trapezoidal sum of the loads' work,
+in the body's frame with its inertial loads. Its Coriolis force is a gyroscopic damping
+matrix sum_j omega_b,j (M T_j + T_j M) (T_j v = e_j x v on the translations: the skew
+part of 2 M T(omega_b), so it does no work, as ``supports.coriolis_matrices``) and the
+first-order stiffness of its Euler and centrifugal loads, sum_k c_k (K_G,k - S_k)
+(``rodsim.scene.spin_stiffness``), is added to K, both implicit at t + dt: the Newmark
+matrix is refactorized when omega_b or c_k change (once for a steady spin, every step
+under keyframes). Both were explicit (the Coriolis force at the step's start velocity,
+the stiffness at the extrapolated displacement) up to the rigid-support branch: a slanted
+paper rod spinning about its own axis, whose rounding errors should stay rounding errors,
+was 36 m off its axis after 1,000 steps of 1/30 s at 0.5 turn/s (the explicit Coriolis
+force) and 1.5e-7 m at 2 turns/s, above its first critical speed (the explicit
+centrifugal softening), against 2e-16 m now (tests/test_support_rigid.py). On the
+Southwell scene: within 0.1% of Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise
+(-58% flapwise at 2 omega_1 without the stiffness). ``work`` is the trapezoidal sum of
+the loads' work,
 exact for Newmark (spectral radius 1) and approximate otherwise.
 """
 
@@ -42,9 +50,12 @@ class FullStepper:
         stiffness = model.stiffness.tocsr()[free][:, free]
         damping = model.damping.mass * mass + model.damping.stiffness * stiffness
         self.mass, self.stiffness = mass, stiffness
+        self.damping = damping
         self.integrator = NewmarkIntegrator(mass=mass, damping=damping, stiffness=stiffness,
                                             dt=model.dt,
                                             spectral_radius=model.solver.spectral_radius)
+        self._coriolis = None  # (3,) sparse skew matrices, with a moving support
+        self._omega_key = None  # the omega_b the integrator's damping holds
 
         def dense(nodes, values):
             full = np.zeros((values.shape[0], node_count, DOF_PER_NODE))
@@ -59,7 +70,9 @@ class FullStepper:
         self.unconverged_steps = 0
         self.iteration_count = 0
         self._phi = modal_slices(model.basis)[0]
-        self.spin_stiffness = None  # the support's first-order stiffness: see ``_force``
+        self.spin_stiffness = None  # (12,) the support's first-order stiffness matrices
+        if forcing.motion is not None:
+            self._coriolis = _coriolis_matrices(mass, node_count, free)
         if forcing.motion is not None and model.graph is not None:
             from rodsim.scene.spin_stiffness import full_spin_stiffness
             from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
@@ -67,32 +80,43 @@ class FullStepper:
             full = full_spin_stiffness(model.graph, model.mass,
                                        forcing.world_values[-INERTIAL_PATTERN_COUNT:],
                                        model.basis.fixed_dof)
-            if full is not None:  # stacked (12 n_free, n_free): one product a step
-                import scipy.sparse as sp
+            if full is not None:
+                self.spin_stiffness = [matrix.tocsr()[free][:, free] for matrix in full]
+        self._spin_now = None  # this step's sum_k c_k (K_G,k - S_k), for ``work``
 
-                self.spin_stiffness = sp.vstack([matrix[free][:, free] for matrix in full],
-                                                format="csr")
+    def _integrator_at(self, t: float) -> NewmarkIntegrator:
+        """The integrator of the support's state at t: its damping holds the Coriolis
+        matrix of omega_b(t), its stiffness the first-order stiffness sum_k c_k(t) (K_G,k -
+        S_k); refactorized when they change beyond rounding."""
+        if self._coriolis is None:
+            return self.integrator
+        from rodsim.scene.spin_stiffness import COUNT, FIRST
+        from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
-    def _force(self, t: float, v: np.ndarray, u: np.ndarray | None = None) -> np.ndarray:
-        """The load at t; with a moving support its Coriolis force at velocity v and its
-        first-order stiffness's force -sum_k c_k (K_G,k - S_k) u at displacement u."""
-        world_c, node_c = self.forcing.coefficients(t)
-        force = world_c @ self.world_dense + node_c @ self.node_dense
-        if self.spin_stiffness is not None and u is not None:
-            from rodsim.scene.spin_stiffness import COUNT, FIRST
-            from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
-
-            inertial = world_c[world_c.size - INERTIAL_PATTERN_COUNT + FIRST:][:COUNT]
-            force = force - inertial @ (self.spin_stiffness @ u).reshape(COUNT, -1)
         omega = self.forcing.body_angular_velocity(t)
-        if omega is not None:  # Coriolis -2 M (omega x v), with the velocity at step start
-            full = np.zeros(self.node_count * DOF_PER_NODE)
-            full[self.free] = v
-            velocity = full.reshape(-1, DOF_PER_NODE)
-            turned = np.zeros_like(velocity)
-            turned[:, :3] = np.cross(omega, velocity[:, :3])
-            force = force - 2.0 * (self.mass @ turned.ravel()[self.free])
-        return force
+        world_c = self.forcing.coefficients(t)[0]
+        inertial = world_c[world_c.size - INERTIAL_PATTERN_COUNT + FIRST:][:COUNT]
+        key = np.concatenate([omega, inertial])
+        old = self._omega_key  # kept within rounding (a steady spin's Q^T omega wobbles)
+        if old is None or np.abs(key - old).max() > 1e-13 * max(1.0, np.abs(old).max()):
+            damping = self.damping + sum(w * g for w, g in zip(omega, self._coriolis,
+                                                                strict=True))
+            stiffness, self._spin_now = self.stiffness, None
+            if self.spin_stiffness is not None:
+                self._spin_now = sum(c * k for c, k in zip(inertial, self.spin_stiffness,
+                                                           strict=True))
+                stiffness = stiffness + self._spin_now
+            self.integrator = NewmarkIntegrator(
+                mass=self.mass, damping=damping, stiffness=stiffness, dt=self.dt,
+                spectral_radius=self.model.solver.spectral_radius)
+            self._omega_key = key
+        return self.integrator
+
+    def _force(self, t: float) -> np.ndarray:
+        """The load at t (a moving support's Coriolis force and first-order stiffness are
+        the integrator's: ``_integrator_at``)."""
+        world_c, node_c = self.forcing.coefficients(t)
+        return world_c @ self.world_dense + node_c @ self.node_dense
 
     def initial_state(self, velocity: np.ndarray) -> State:
         """At rest shape with world DOF velocities (N, 6) (with a moving support: relative
@@ -102,18 +126,18 @@ class FullStepper:
         velocity = support_frame_velocity(self.forcing, self.rest, velocity)
         v = velocity.ravel()[self.free].copy()
         u = np.zeros_like(v)
-        force = self._force(0.0, v, u)
+        force = self._force(0.0)
         return State(time=0.0, q=u, q_dot=v, force=force,
-                     q_ddot=self.integrator.acceleration(u, v, force))
+                     q_ddot=self._integrator_at(0.0).acceleration(u, v, force))
 
     def step(self, state: State) -> State:
-        t1, dt = state.time + self.dt, self.dt
-        # The support's stiffness at the displacement extrapolated to t1 (O(dt^3))
-        predicted = state.q + dt * state.q_dot + 0.5 * dt * dt * state.q_ddot
-        force = self._force(t1, state.q_dot, predicted)
-        u1, v1, a1 = self.integrator.step(state.q, state.q_dot, state.q_ddot, state.force,
-                                          force)
+        t1 = state.time + self.dt
+        force = self._force(t1)
+        u1, v1, a1 = self._integrator_at(t1).step(state.q, state.q_dot, state.q_ddot,
+                                                  state.force, force)
         work = state.work + 0.5 * float((state.force + force) @ (u1 - state.q))
+        if self._spin_now is not None:  # the work of the support's stiffness force
+            work -= 0.5 * float((self._spin_now @ (state.q + u1)) @ (u1 - state.q))
         return State(time=t1, q=u1, q_dot=v1, work=work, force=force, q_ddot=a1)
 
     def _nodal(self, vector: np.ndarray) -> np.ndarray:
@@ -144,3 +168,20 @@ class FullStepper:
         # energy, far inside any sensible safety factor.
         return modal_energy_scale(self._phi, self.forcing, self.model.basis.eigenvalue, duration)
 
+
+
+def _coriolis_matrices(mass, node_count: int, free: np.ndarray) -> list:
+    """(3,) sparse (n_free, n_free) M T_j + T_j M: 2 omega_j times them summed is the skew
+    part of the Coriolis operator 2 M T(omega) (T_j: v -> e_j x v on each node's
+    translations, skew, so (M T_j)^T = -T_j M)."""
+    import scipy.sparse as sp
+
+    eye = np.eye(3)
+    result = []
+    for j in range(3):
+        block = np.zeros((DOF_PER_NODE, DOF_PER_NODE))
+        block[:3, :3] = np.cross(eye[j], eye).T  # block @ v = e_j x v
+        turn = sp.kron(sp.identity(node_count, format="csr"), sp.csr_matrix(block),
+                       format="csr")[free][:, free]
+        result.append((mass @ turn + turn @ mass).tocsr())
+    return result
