@@ -131,7 +131,8 @@ def _quasi_static_tip(youngs_modulus: float, axis: np.ndarray, translation: np.n
     return worst
 
 
-def _keyframe_run(tmp_path, method, youngs_modulus, motion, dt):
+def _keyframe_run(tmp_path, method, youngs_modulus, motion, dt, *, duration=DURATION,
+                  damping=0.0):
     axis, translation = (np.asarray(v, dtype=np.float64) for v in MOTIONS[motion])
     axis = axis / np.linalg.norm(axis)
     graph, basis = _rod(tmp_path, youngs_modulus)
@@ -139,7 +140,8 @@ def _keyframe_run(tmp_path, method, youngs_modulus, motion, dt):
     text = ("support:\n  keyframes:\n"
             "    - {time: 0.0, position: [0, 0, 0], rotation: [0, 0, 0]}\n"
             f"    - {{time: {RAMP}, position: {translation.tolist()}, rotation: {turn}}}\n"
-            f"time: {{dt: {dt!r}, duration: {DURATION}}}\n")
+            f"time: {{dt: {dt!r}, duration: {duration}}}\n"
+            f"damping: {{mass: {damping}}}\n")
     scenario, stepper = _stepper(tmp_path, graph, basis, method, text)
     rest = graph.node_position
     worst = []
@@ -151,6 +153,8 @@ def _keyframe_run(tmp_path, method, youngs_modulus, motion, dt):
     simulate(stepper, stepper.initial_state(np.zeros((graph.node_count, 6))),
              steps=scenario.time.steps, fields=("position",), energy=False, sink=sink)
     assert len(worst) == scenario.time.steps + 1
+    if damping:
+        return worst[-1], axis, translation
     return max(worst), axis, translation
 
 
@@ -225,3 +229,17 @@ def test_a_rod_spinning_about_its_own_axis_stays_straight(tmp_path, method, dire
     assert len(off) == 1001
     assert max(off) < 1e-11 * LENGTH
     assert max(twist) < 1e-12
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_stiff_rod_settles_on_the_rigid_pose_after_the_last_keyframe(tmp_path, method):
+    """E x 1e4 with mass damping 50 /s (2.8% of critical on the first mode, 880 rad/s):
+    0.6 s after the body stops at its last keyframe the rod is back on the rigid pose to
+    1e-6 L (its ringing has decayed by e^-15; measured 1e-11 L for the modal methods,
+    9e-11 L nonlinear_full, 4e-10 L linear_full). The support used to keep the spline's
+    end acceleration (37.7 rad/s^2 and 2.9 m/s^2 here) after the last keyframe, the body
+    held at rest: the body-frame methods settled 8.1e-6 m (4.0e-5 L) off, under the
+    loads of a motion that had ended (nonlinear_full, which takes the pose only, did not)."""
+    worst, _, _ = _keyframe_run(tmp_path, method, E_RUBBER * 1e4, "oblique", 1.0 / 30.0,
+                                duration=1.1, damping=50.0)
+    assert worst < 1e-6 * LENGTH

@@ -103,7 +103,10 @@ class AxisMotion:
 
 class KeyframeMotion:
     """C2 cubic splines through keyframed displacements and rotation vectors (about the
-    world origin), with zero velocity at the first and last keyframe and held after it."""
+    world origin), with zero velocity at the first and last keyframe and held after it:
+    at rest there, with zero acceleration (the spline's end acceleration is the left
+    limit at the last keyframe only; kept after it, it loaded a held rod, 4e-5 L off
+    the rest pose for the stiff paper rod, tests/test_support_rigid.py)."""
 
     def __init__(self, times: np.ndarray, positions: np.ndarray, rotations: np.ndarray):
         from scipy.interpolate import CubicSpline
@@ -117,15 +120,19 @@ class KeyframeMotion:
         return left_jacobian(self.rotation(t)) @ self.rotation(t, 1)
 
     def state(self, t: float) -> MotionState:
+        held = t > self.end
         t = min(max(t, 0.0), self.end)
         theta = self.rotation(t)
         h = 1e-6 * max(self.end, 1.0)  # alpha by central difference: O(h^2) ~ 1e-12 relative
         alpha = (self._omega(min(t + h, self.end)) - self._omega(max(t - h, 0.0))) / (
             min(t + h, self.end) - max(t - h, 0.0))
+        acceleration = self.position(t, 2)
+        if held:
+            alpha, acceleration = np.zeros(3), np.zeros(3)
         return MotionState(
             rotation=exp_map(theta), rotation_vector=np.asarray(theta), pivot=np.zeros(3),
             offset=self.position(t), velocity=self.position(t, 1),
-            acceleration=self.position(t, 2), angular_velocity=self._omega(t),
+            acceleration=acceleration, angular_velocity=self._omega(t),
             angular_acceleration=alpha,
         )
 
