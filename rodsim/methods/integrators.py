@@ -28,6 +28,7 @@ import numpy as np
 from rodsim.errors import SimulationError
 
 MAX_SPLIT = 4  # a step is split into halves at most this deep (dt / 16)
+REFINEMENTS = 40  # NewmarkIntegrator.step's most refinement solves
 _State = TypeVar("_State")
 
 
@@ -159,15 +160,41 @@ class NewmarkIntegrator:
         return self._mass_solve(force - self.damping @ v - self.stiffness @ u)
 
     def step(self, u: np.ndarray, v: np.ndarray, a: np.ndarray, force: np.ndarray,
-             force_next: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(u, v, a) at t + dt given them and the load F at t and F(t + dt)."""
+             force_next: np.ndarray, *, damping=None, stiffness=None
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(u, v, a) at t + dt given them and the load F at t and F(t + dt).
+
+        ``damping`` and ``stiffness`` (sparse, or None: the bound ones) replace C and K
+        for this step; the effective system is then solved by iterative refinement with
+        the bound factorization (``refinements``: the solves it took, 0 when it did not
+        converge to 1e-10 (or stall below 1e-8 on rounding) in REFINEMENTS: the caller
+        refactorizes)."""
         dt, am, af, beta, gamma = self.dt, self.alpha_m, self.alpha_f, self.beta, self.gamma
+        damping_now = self.damping if damping is None else damping
+        stiffness_now = self.stiffness if stiffness is None else stiffness
         u_predicted = u + dt * v + dt**2 * (0.5 - beta) * a
         v_predicted = v + dt * (1.0 - gamma) * a
         rhs = ((1.0 - af) * force_next + af * force - am * (self.mass @ a)
-               - self.damping @ ((1.0 - af) * v_predicted + af * v)
-               - self.stiffness @ ((1.0 - af) * u_predicted + af * u))
+               - damping_now @ ((1.0 - af) * v_predicted + af * v)
+               - stiffness_now @ ((1.0 - af) * u_predicted + af * u))
         a1 = self._solve(rhs)
+        self.refinements = 1
+        if damping is not None or stiffness is not None:
+            last = np.inf
+            for count in range(2, REFINEMENTS + 2):
+                residual = rhs - ((1.0 - am) * (self.mass @ a1)
+                                  + (1.0 - af) * gamma * dt * (damping_now @ a1)
+                                  + (1.0 - af) * beta * dt**2 * (stiffness_now @ a1))
+                correction = self._solve(residual)
+                a1 = a1 + correction
+                self.refinements = count
+                size = np.abs(correction).max() / max(np.abs(a1).max(), 1e-300)
+                # converged, or stalled on the solve's rounding floor
+                if size <= 1e-10 or (size <= 1e-8 and size > 0.5 * last):
+                    break
+                last = size
+            else:
+                self.refinements = 0
         return u_predicted + beta * dt**2 * a1, v_predicted + gamma * dt * a1, a1
 
 

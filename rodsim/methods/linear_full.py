@@ -7,18 +7,18 @@ in the body's frame with its inertial loads. Its Coriolis force is a gyroscopic 
 matrix sum_j omega_b,j (M T_j + T_j M) (T_j v = e_j x v on the translations: the skew
 part of 2 M T(omega_b), so it does no work, as ``supports.coriolis_matrices``) and the
 first-order stiffness of its Euler and centrifugal loads, sum_k c_k (K_G,k - S_k)
-(``rodsim.scene.spin_stiffness``), is added to K, both implicit at t + dt: the Newmark
-matrix is refactorized when omega_b or c_k change (once for a steady spin, every step
-under keyframes). Both were explicit (the Coriolis force at the step's start velocity,
-the stiffness at the extrapolated displacement) up to the rigid-support branch: a slanted
-paper rod spinning about its own axis, whose rounding errors should stay rounding errors,
-was 36 m off its axis after 1,000 steps of 1/30 s at 0.5 turn/s (the explicit Coriolis
-force) and 1.5e-7 m at 2 turns/s, above its first critical speed (the explicit
-centrifugal softening), against 2e-16 m now (tests/test_support_rigid.py). On the
-Southwell scene: within 0.1% of Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise
-(-58% flapwise at 2 omega_1 without the stiffness). ``work`` is the trapezoidal sum of
-the loads' work,
-exact for Newmark (spectral radius 1) and approximate otherwise.
+(``rodsim.scene.spin_stiffness``), is added to K, both implicit at t + dt: solved with
+the last factorization of the Newmark matrix by iterative refinement when omega_b or c_k
+have changed since (refactorized when that takes over REFACTOR solves). Both were
+explicit (the Coriolis force at the step's start velocity, the stiffness at the
+extrapolated displacement) up to the rigid-support branch: a slanted paper rod spinning
+about its own axis, whose rounding errors should stay rounding errors, was 36 m off its
+axis after 1,000 steps of 1/30 s at 0.5 turn/s (the explicit Coriolis force) and 1.5e-7
+m at 2 turns/s, above its first critical speed (the explicit centrifugal softening),
+against 2e-16 m now (tests/test_support_rigid.py). On the Southwell scene: within 0.1%
+of Rayleigh-Ritz at 0.5 and 2 omega_1, flapwise and lagwise (-58% flapwise at 2 omega_1
+without the stiffness). ``work`` is the trapezoidal sum of the loads' work, exact for
+Newmark (spectral radius 1) and approximate otherwise.
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ import numpy as np
 from rodsim.methods.base import Model, State, modal_energy_scale, modal_slices
 from rodsim.methods.integrators import NewmarkIntegrator
 from rodsim.scene.loads import DOF_PER_NODE
+
+REFACTOR = 20  # refinement solves a step may take before the next refactorizes
 
 
 class FullStepper:
@@ -51,11 +53,15 @@ class FullStepper:
         damping = model.damping.mass * mass + model.damping.stiffness * stiffness
         self.mass, self.stiffness = mass, stiffness
         self.damping = damping
-        self.integrator = NewmarkIntegrator(mass=mass, damping=damping, stiffness=stiffness,
-                                            dt=model.dt,
-                                            spectral_radius=model.solver.spectral_radius)
+        self.integrator = None  # with a moving support: factorized by ``_factorize``
+        if model.forcing.motion is None:
+            self.integrator = NewmarkIntegrator(
+                mass=mass, damping=damping, stiffness=stiffness, dt=model.dt,
+                spectral_radius=model.solver.spectral_radius)
         self._coriolis = None  # (3,) sparse skew matrices, with a moving support
-        self._omega_key = None  # the omega_b the integrator's damping holds
+        self._omega_key = self._matrices = None  # the support's (C, K) and their key
+        self._factored = None  # the (C, K) the integrator factorized
+        self._refinements_ok = True
 
         def dense(nodes, values):
             full = np.zeros((values.shape[0], node_count, DOF_PER_NODE))
@@ -84,12 +90,10 @@ class FullStepper:
                 self.spin_stiffness = [matrix.tocsr()[free][:, free] for matrix in full]
         self._spin_now = None  # this step's sum_k c_k (K_G,k - S_k), for ``work``
 
-    def _integrator_at(self, t: float) -> NewmarkIntegrator:
-        """The integrator of the support's state at t: its damping holds the Coriolis
-        matrix of omega_b(t), its stiffness the first-order stiffness sum_k c_k(t) (K_G,k -
-        S_k); refactorized when they change beyond rounding."""
-        if self._coriolis is None:
-            return self.integrator
+    def _support_matrices(self, t: float):
+        """(C, K) with the support's Coriolis matrix of omega_b(t) and first-order stiffness
+        sum_k c_k(t) (K_G,k - S_k) added (rebuilt when they change beyond rounding; a
+        steady spin's Q^T omega wobbles in the last bits), and sets ``_spin_now``."""
         from rodsim.scene.spin_stiffness import COUNT, FIRST
         from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
@@ -97,7 +101,7 @@ class FullStepper:
         world_c = self.forcing.coefficients(t)[0]
         inertial = world_c[world_c.size - INERTIAL_PATTERN_COUNT + FIRST:][:COUNT]
         key = np.concatenate([omega, inertial])
-        old = self._omega_key  # kept within rounding (a steady spin's Q^T omega wobbles)
+        old = self._omega_key
         if old is None or np.abs(key - old).max() > 1e-13 * max(1.0, np.abs(old).max()):
             damping = self.damping + sum(w * g for w, g in zip(omega, self._coriolis,
                                                                 strict=True))
@@ -106,15 +110,40 @@ class FullStepper:
                 self._spin_now = sum(c * k for c, k in zip(inertial, self.spin_stiffness,
                                                            strict=True))
                 stiffness = stiffness + self._spin_now
-            self.integrator = NewmarkIntegrator(
-                mass=self.mass, damping=damping, stiffness=stiffness, dt=self.dt,
-                spectral_radius=self.model.solver.spectral_radius)
-            self._omega_key = key
-        return self.integrator
+            self._matrices, self._omega_key = (damping.tocsr(), stiffness.tocsr()), key
+        return self._matrices
+
+    def _factorize(self, matrices) -> None:
+        damping, stiffness = matrices
+        self.integrator = NewmarkIntegrator(
+            mass=self.mass, damping=damping, stiffness=stiffness, dt=self.dt,
+            spectral_radius=self.model.solver.spectral_radius)
+        self._factored = matrices
+
+    def _step(self, state: State, force: np.ndarray, t1: float):
+        """Generalized-alpha with the support's matrices at t1, implicit: solved with the
+        last factorization by iterative refinement (a few solves: the change of omega_b
+        over a few steps is small against the mass term), refactorized when that took
+        over REFACTOR solves or failed (at once for the 12-node rod, rarely on a mesh)."""
+        args = (state.q, state.q_dot, state.q_ddot, state.force, force)
+        if self._coriolis is None:
+            return self.integrator.step(*args)
+        matrices = self._support_matrices(t1)
+        if self._factored is matrices:
+            return self.integrator.step(*args)
+        if self._factored is not None and self._refinements_ok:
+            result = self.integrator.step(*args, damping=matrices[0], stiffness=matrices[1])
+            refinements = self.integrator.refinements
+            if refinements:
+                self._refinements_ok = refinements <= REFACTOR
+                return result
+        self._factorize(matrices)
+        self._refinements_ok = True
+        return self.integrator.step(*args)
 
     def _force(self, t: float) -> np.ndarray:
         """The load at t (a moving support's Coriolis force and first-order stiffness are
-        the integrator's: ``_integrator_at``)."""
+        the integrator's: ``_step``)."""
         world_c, node_c = self.forcing.coefficients(t)
         return world_c @ self.world_dense + node_c @ self.node_dense
 
@@ -127,14 +156,15 @@ class FullStepper:
         v = velocity.ravel()[self.free].copy()
         u = np.zeros_like(v)
         force = self._force(0.0)
+        if self._coriolis is not None:
+            self._factorize(self._support_matrices(0.0))
         return State(time=0.0, q=u, q_dot=v, force=force,
-                     q_ddot=self._integrator_at(0.0).acceleration(u, v, force))
+                     q_ddot=self.integrator.acceleration(u, v, force))
 
     def step(self, state: State) -> State:
         t1 = state.time + self.dt
         force = self._force(t1)
-        u1, v1, a1 = self._integrator_at(t1).step(state.q, state.q_dot, state.q_ddot,
-                                                  state.force, force)
+        u1, v1, a1 = self._step(state, force, t1)
         work = state.work + 0.5 * float((state.force + force) @ (u1 - state.q))
         if self._spin_now is not None:  # the work of the support's stiffness force
             work -= 0.5 * float((self._spin_now @ (state.q + u1)) @ (u1 - state.q))
