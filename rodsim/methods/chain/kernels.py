@@ -10,7 +10,7 @@ same code and arithmetic, so the same result bit for bit, ~1,000 times slower).
   (numba's import and its compiler's set-up). The kernel modules are not imported.
 - "numba": numba's cache holds the compiled kernels. When the ahead-of-time module is
   missing, a background process (``python -m rodsim.methods.chain.warm``) builds it for
-  the next run (~25 s on 2 cores), and a line on stderr says so; a build that failed (no
+  the next run (``AHEAD_BUILD_S``), and a line on stderr says so; a build that failed (no
   C compiler) is recorded and not tried again. ``RODSIM_BACKGROUND_COMPILE=0`` starts no
   background process (``compiling.background_allowed``): such a run compiles first.
 - "python", without numba; or when nothing is compiled yet (a new machine, checkout or
@@ -61,12 +61,14 @@ def interpreted_seconds(edge_count: int, mode_count: int, steps: int | None) -> 
             + 3 * edge_count * edge_count * _SETUP_S)
 
 
-def _background(what: str) -> str:
-    """Start the background warm-up; the words that say so."""
+AHEAD_BUILD_S = 25  # the ahead-of-time build on 2 cores, numba's kernels compiled (measured)
+
+
+def _background(what: str, usual: int) -> str:
+    """Start the background warm-up; the words that say so (``usual`` s it takes)."""
     pid = compiling.compile_in_background(METHOD, "rodsim.methods.chain.warm")
     return (f"{what} in the background for the next run (process {pid}, usually about "
-            f"{compiling.USUAL_COMPILE_S[METHOD]} s)" if pid
-            else "another process is compiling them")
+            f"{usual} s)" if pid else "another process is compiling them")
 
 
 def ahead_ready() -> bool:
@@ -84,19 +86,20 @@ def choose_kernels(chain, mode_count: int, steps: int | None) -> str:
     background = compiling.background_allowed()
     if compiled.cached(entry_points()):
         if background and not ahead.failed(AHEAD_NAME, KERNEL_FILE):
+            words = _background("building them", AHEAD_BUILD_S)
             print(f"rodsim: {METHOD}: building its kernels ahead of time "
-                  f"({compiling.cache_folder()}): {_background('building them')}; this run "
-                  "loads numba's cache", file=sys.stderr, flush=True)
+                  f"({compiling.cache_folder()}): {words}; this run loads numba's cache",
+                  file=sys.stderr, flush=True)
         return "numba"
     usual = compiling.USUAL_COMPILE_S[METHOD]
     guess = interpreted_seconds(chain.edge_count, mode_count, steps)
     if guess >= usual or not background:
         compiling.announce(METHOD)  # the kernels compile at their first call
         return "numba"
+    words = _background("compiling them", usual + AHEAD_BUILD_S)  # then the module
     print(f"rodsim: {METHOD}'s compiled kernels are not in numba's cache "
-          f"({compiling.cache_folder()}); {_background('compiling them')}; this run steps "
-          f"interpreted, the same arithmetic (about {guess:.0f} s)", file=sys.stderr,
-          flush=True)
+          f"({compiling.cache_folder()}); {words}; this run steps interpreted, the same "
+          f"arithmetic (about {guess:.0f} s)", file=sys.stderr, flush=True)
     return "python"
 
 
