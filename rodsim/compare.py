@@ -163,7 +163,9 @@ def unwrapped_rotations(rotations: np.ndarray) -> np.ndarray:
     by |w| about w / |w|, replaced by the equivalent one (|w| + 2 pi k) along the same
     axis nearest the frame before's. A method that stores vectors of at most pi (a frame's
     rotation, as modal_chain does) then gives the accumulated turn of a node turning about
-    a fixed axis: 10 turns, not 10 turns modulo one."""
+    a fixed axis, 10 turns and not 10 turns modulo one, where it turns less than pi from
+    one stored frame to the next (a sudden end torque on the paper rod turns its tip
+    faster: its 72 Hz torsion mode at 30 frames/s)."""
     out = np.array(rotations, dtype=np.float64)
     for t in range(1, out.shape[0]):
         angle = np.linalg.norm(out[t], axis=-1)
