@@ -6,11 +6,15 @@ numba cache folder holding only modal_chain's ahead-of-time module.
 """
 
 import os
+import re
 import shutil
 
 import pytest
 
 os.environ["RODSIM_BACKGROUND_COMPILE"] = "0"
+# What a missing C compiler or Python headers make pycc fail with.
+_TOOLCHAIN = re.compile(r"CompileError|LinkError|Python\.h|command '.*' failed|No such file or "
+                        r"directory: '.*(cc|gcc)'", re.IGNORECASE)
 
 
 @pytest.fixture(scope="session")
@@ -30,10 +34,14 @@ def ahead_cache(tmp_path_factory):
     before = os.environ.get("NUMBA_CACHE_DIR")
     os.environ["NUMBA_CACHE_DIR"] = str(folder)
     try:
-        assert kernels.build_ahead() is not None
+        built = kernels.build_ahead()
+        failure = "" if built else next(folder.rglob("*.failed")).read_text()
     finally:
         if before is None:
             del os.environ["NUMBA_CACHE_DIR"]
         else:
             os.environ["NUMBA_CACHE_DIR"] = before
+    if not built and _TOOLCHAIN.search(failure):  # the machine's, not rodsim's
+        pytest.skip(f"no C toolchain for numba.pycc here: {failure.strip()[:200]}")
+    assert built, failure
     return folder
