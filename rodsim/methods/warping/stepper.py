@@ -72,8 +72,8 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
     ``layout.has_torque(loads)``, found once by the stepper. ``order`` (K,): where
     ``modes`` hold the modes in another order, the mode of the basis at each of their
     places, and ``propagator`` the stepper's in that order (``component_evaluations`` is
-    then in that order too). Returns (q, q_dot, force) at
-    the step's end, in the basis's order."""
+    then in that order too). Returns (q, q_dot, force) at the step's end, in the basis's
+    order."""
     from rodsim.methods.warping.blocks import blocked_step
 
     solver = stepper.model.solver
