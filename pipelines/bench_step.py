@@ -18,8 +18,10 @@ thread), on random modes scaled so that node rotations reach 1 rad:
 Against node count (32 .. 50,000 nodes = 300,000 DOFs, 8 modes) and mode count (2 .. 128,
 10,786 nodes as blub_fish). Then blub_fish's own step (``fish_step``: real modes and
 states of a gravity run, against the floor of its mode matrix; the target is 3 floors) and
-the real runs: paper rod and blub_fish under gravity through ``simulate`` (every node
-reconstructed and handed over every step), steps/s wall and per CPU second. Then
+the real runs through ``simulate`` (every node reconstructed and handed over every step):
+the paper rod, the paper helix and blub_fish under gravity on a fixed base, and the
+helix on its swinging sphere (fig. 3) and blub_fish on its rocking base (fig. 6),
+steps/s wall and per CPU second. Then
 the precompute (``compute_modes``: assembly, factorization, eigen-solve) of triangulated
 grid meshes of rods against size, each in a fresh process for its peak memory (RSS).
 
@@ -28,7 +30,8 @@ the best repeat is the one least disturbed; wall-clock rates of the real runs ar
 of three.
 
 The summary ends with the targets: blub_fish's step / floor <= 3 and >= 1,000 steps per
-CPU second in the real run.
+CPU second in the real run; on a moving support (issue 19) the rocking fish >= 1,000 and
+the swinging helix >= 10,000 steps per CPU second, each within 1.3x of its fixed base.
 
 Usage: python pipelines/bench_step.py [--out outputs/bench] [--quick | --fish]
 Writes step_nodes.csv, step_modes.csv, runs.csv, fish_step.csv, precompute.csv and PNG
@@ -40,6 +43,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import re
 import subprocess
 import sys
 import time
@@ -190,34 +194,52 @@ def fish_step(graph, basis, folder: Path) -> dict:
 
 
 def real_runs(folder: Path, *, quick: bool) -> tuple[list[dict], dict]:
-    """Steps/s of modal_warping through ``simulate`` on the paper rod and blub_fish: wall
-    clock (best of 3) and per CPU second (best of 3); and ``fish_step``."""
+    """Steps/s of modal_warping through ``simulate`` in the scenes of ``RUNS``: wall clock
+    (best of 3) and per CPU second (best of 3); and ``fish_step``."""
     sys.path.insert(0, str(ROOT / "pipelines"))
     from bench_run import _rate, _scenario, _scene, _structure
 
     rows = []
     (folder / "short").mkdir(parents=True, exist_ok=True)
-    for name, mesh, steps in (("paper_rod", None, 30000), ("blub_fish", "blub_fish.obj", 600)):
-        graph, basis, modes_s = _structure(name, mesh)
+    structures = {}
+    for name, structure, mesh, steps, scene in RUNS:
+        if structure not in structures:
+            structures[structure] = _structure(structure, mesh)
+        graph, basis, modes_s = structures[structure]
         if name == "blub_fish":
             fish = fish_step(graph, basis, folder)
         steps = steps // 10 if quick else steps
-        scenario = _scenario(_scene("modal_warping", "{gravity: [0, -9.8, 0]}",
-                                    duration=steps / 30), folder)
-        rate, evaluations = _rate(graph, basis, scenario, 1 if quick else 3)
         short = steps // 10
+        text = scene if scene.startswith("{") else (ROOT / scene).read_text()
+
+        def scenario_of(count: int, where: Path, text=text):
+            if text.startswith("{"):  # world loads on a fixed base
+                return _scenario(_scene("modal_warping", text, duration=count / 30), where)
+            return _scenario(re.sub(r"duration: [0-9.]+", f"duration: {count / 30!r}",
+                                    text), where)
+
+        rate, evaluations = _rate(graph, basis, scenario_of(steps, folder), 1 if quick else 3)
         cpu_rate = 0.0
         for _ in range(1 if quick else 3):
-            cpu_rate = max(cpu_rate, _cpu_rate(graph, basis, scenario, _scenario(_scene(
-                "modal_warping", "{gravity: [0, -9.8, 0]}", duration=short / 30),
-                folder / "short"), steps, short))
-            scenario = _scenario(_scene("modal_warping", "{gravity: [0, -9.8, 0]}",
-                                        duration=steps / 30), folder)
+            cpu_rate = max(cpu_rate, _cpu_rate(graph, basis, scenario_of(steps, folder),
+                                               scenario_of(short, folder / "short"), steps,
+                                               short))
         rows.append({"structure": name, "nodes": graph.node_count, "modes": basis.mode_count,
                      "steps": steps, "steps_per_second": rate,
                      "steps_per_cpu_second": cpu_rate,
                      "evaluations_per_step": evaluations, "modes_seconds": modes_s})
     return rows, fish
+
+
+# The real runs: (row, structure, mesh, steps, world loads on a fixed base or a scenario
+# file with a moving support, run at its own loads for ``steps`` steps).
+RUNS = (("paper_rod", "paper_rod", None, 30000, "{gravity: [0, -9.8, 0]}"),
+        ("paper_helix", "paper_helix", None, 30000, "{gravity: [0, 0, 9.8]}"),
+        ("helix_swinging", "paper_helix", None, 30000,
+         "configs/scenarios/paper_helix/swinging_sphere.yaml"),
+        ("blub_fish", "blub_fish", "blub_fish.obj", 600, "{gravity: [0, -9.8, 0]}"),
+        ("fish_rocking", "blub_fish", "blub_fish.obj", 600,
+         "configs/scenarios/blub_fish/rocking.yaml"))
 
 
 def _grid_obj(side: int, path: Path) -> None:
@@ -380,6 +402,14 @@ def main() -> int:
     rate = fish["steps_per_cpu_second"]  # one core's rate: a shared machine's wall clock
     print(f"real run: {fish['steps_per_second']:.0f} steps/s wall, "  # also counts waits
           f"{rate:.0f} steps per CPU-s (target 1000): {'PASS' if rate >= 1000 else 'FAIL'}")
+    rows = {row["structure"]: row for row in runs}
+    for moving, fixed, target in (("fish_rocking", "blub_fish", 1000),
+                                  ("helix_swinging", "paper_helix", 10000)):
+        rate = rows[moving]["steps_per_cpu_second"]
+        ratio = rows[fixed]["steps_per_cpu_second"] / rate
+        print(f"{moving}: {rate:.0f} steps per CPU-s (target {target}), {ratio:.2f}x the "
+              f"fixed base's time a step (target 1.3x): "
+              f"{'PASS' if rate >= target and ratio <= 1.3 else 'FAIL'}")
     _write_csv(args.out / "fish_step.csv", [fish_parts])
     print(f"wrote {args.out}/step_nodes.csv, step_modes.csv, runs.csv, fish_step.csv, "
           "precompute.csv and PNGs")

@@ -12,6 +12,7 @@ from rodsim.config import load_scenario, load_structure
 from rodsim.fem.assembly import assemble, fixed_dof_mask
 from rodsim.geometry.build import build_graph
 from rodsim.methods.registry import make_stepper
+from rodsim.methods.warping.stepper import WarpingStepper
 from rodsim.modal.basis import ModalBasis
 from rodsim.rotations import exp_map, left_jacobian
 from rodsim.scene.loads import initial_velocity
@@ -334,6 +335,39 @@ def test_numpy_step_equals_the_compiled_step(tmp_path, paper, method):
     # guesses; the amplitudes then agree far below that.
     np.testing.assert_allclose(plain.state.q, compiled.state.q, rtol=0,
                                atol=1e-9 * np.abs(compiled.state.q).max())
+
+
+def _not_called(*args, **kwargs):
+    raise AssertionError("the numpy step ran")
+
+
+@pytest.mark.parametrize("method", ["modal_warping", "modal_warping_explicit"])
+def test_numpy_step_equals_the_compiled_step_on_a_moving_support(tmp_path, paper, method):
+    """On a support that swings and spins (Coriolis and spin stiffness couple the modes,
+    the load maps are full m x m blocks) the compiled step takes the numpy step's steps."""
+    from rodsim.methods import compiled as compiled_module
+
+    if not compiled_module.HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    graph, basis = paper
+    support = ("support: {rotation: {axis: [0.3, 1.0, 0.2], rate: 6.0, "
+               "profile: {sine: {frequency: 1.5, phase: 0.0}}}, "
+               "translation: {velocity: [0.0, 0.0, 0.4], "
+               "profile: {sine: {frequency: 1.0, phase: 0.0}}}}\n")
+    text = _scene(method, "{gravity: [0, -9.8, 0]}", duration=2.0,
+                  extra=support + "solver: {tolerance: 1.0e-12}\n")
+    stepper, plain, _ = _run(tmp_path, graph, basis, text)
+    assert stepper.kernels == "numpy" and stepper._maps(0.5) is not None
+    with pytest.MonkeyPatch.context() as patch:  # every step must be the compiled one
+        patch.setattr(WarpingStepper, "_step_numpy", _not_called)
+        compiled_stepper, compiled, _ = _run(tmp_path, graph, basis, text, kernels="numba")
+    assert compiled_stepper.unconverged_steps == stepper.unconverged_steps == 0
+    scale = np.abs(compiled.state.q).max()
+    assert scale > 1e-3  # the rod moved
+    # The same Newton problem solved to 1e-12 relative in the force: the two differ by
+    # that and by their sums' rounding (numpy's matrix products, the kernel's loops).
+    np.testing.assert_allclose(plain.state.q, compiled.state.q, rtol=0, atol=1e-10 * scale)
+    np.testing.assert_allclose(plain.state.work, compiled.state.work, rtol=1e-9)
 
 
 def test_rotations_made_inside_the_compiled_step_are_psi_q(tmp_path, paper):

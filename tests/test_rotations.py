@@ -96,3 +96,19 @@ def test_compose_matches_scipy():
     a, b = _vectors(np.full(10, 1.2)), _vectors(np.full(10, 0.7))
     expected = (Rotation.from_rotvec(a) * Rotation.from_rotvec(b)).as_rotvec()
     np.testing.assert_allclose(rotations.compose(a, b), expected, atol=1e-13)
+
+
+def test_compose_is_the_product_of_the_matrices_at_every_angle():
+    """From 0 through small angles (1e-12) to pi, a fixed turn times many (the stored
+    rotations on a moving support): the rotation of the product of the two matrices, its
+    angle in [0, pi]."""
+    second = _vectors(ANGLES)
+    for first in (np.zeros(3), np.array([1e-9, 0.0, 0.0]), np.array([0.3, -1.1, 0.5])):
+        result = rotations.compose(first, second)
+        product = rotations.exp_map(first) @ rotations.exp_map(second)
+        np.testing.assert_allclose(rotations.exp_map(result), product, rtol=0, atol=2e-15)
+        assert np.all(np.linalg.norm(result, axis=1) <= np.pi + 1e-15)
+    # a product near a half turn, and one exactly the identity
+    third = rotations.compose(np.array([0.0, 0.0, 1.6]), np.array([[0.0, 0.0, 1.5415926],
+                                                                   [0.0, 0.0, -1.6]]))
+    np.testing.assert_allclose(third, [[0.0, 0.0, 3.1415926], [0.0, 0.0, 0.0]], atol=1e-15)

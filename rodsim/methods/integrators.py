@@ -198,32 +198,48 @@ class NewmarkIntegrator:
         return u_predicted + beta * dt**2 * a1, v_predicted + gamma * dt * a1, a1
 
 
-def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: np.ndarray,
-                       dt: float, stiffness: np.ndarray | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
+class CoupledPropagator:
     """Exact step of q'' + (diag(c) + G) q' + (diag(lambda) + S) q = f, f held over the step.
 
     For modes coupled by a gyroscopic matrix G (m, m) (the Coriolis term of a rotating
     support) and an added stiffness S (m, m) or None (its centrifugal and geometric
-    stiffness, ``rodsim.scene.spin_stiffness``): returns ``transition`` (2m, 2m) acting on
-    (q, v) and ``load`` (2m, m), from one (3m, 3m) matrix exponential in the step's own
-    time, as ``modal_propagator``.
+    stiffness, ``rodsim.scene.spin_stiffness``): ``maps(G, S)`` returns ``transition``
+    (2m, 2m) acting on (q, v) and ``load`` (2m, m), from one (3m, 3m) matrix exponential in
+    the step's own time, as ``modal_propagator``. The parts that do not change with G and
+    S are laid out once (a moving support asks for new maps at every step).
     """
-    from scipy.linalg import expm
 
-    m = eigenvalue.shape[0]
-    system = np.zeros((3 * m, 3 * m))
-    system[:m, m:2 * m] = np.eye(m)
-    system[m:2 * m, :m] = -np.diag(eigenvalue) * dt**2
-    if stiffness is not None:
-        system[m:2 * m, :m] -= stiffness * dt**2
-    system[m:2 * m, m:2 * m] = -(np.diag(np.broadcast_to(damping, (m,))) + gyroscopic) * dt
-    system[m:2 * m, 2 * m:] = np.eye(m)
-    exponential = expm(system)
-    scale = np.concatenate([np.ones(m), np.full(m, 1.0 / dt)])  # v dt -> v
-    transition = exponential[:2 * m, :2 * m] * scale[:, None] / scale[None, :]
-    load = exponential[:2 * m, 2 * m:] * (scale * dt**2)[:, None]
-    return transition, load
+    def __init__(self, eigenvalue: np.ndarray, damping: np.ndarray, dt: float) -> None:
+        m = eigenvalue.shape[0]
+        self.m, self.dt = m, float(dt)
+        self._system = np.zeros((3 * m, 3 * m))
+        self._system[:m, m:2 * m] = np.eye(m)
+        self._system[m:2 * m, 2 * m:] = np.eye(m)
+        self._stiffness = -np.diag(eigenvalue) * dt**2
+        self._damping = -np.diag(np.broadcast_to(damping, (m,))) * dt
+        scale = np.concatenate([np.ones(m), np.full(m, 1.0 / dt)])  # v dt -> v
+        self._transition_scale = scale[:, None] / scale[None, :]
+        self._load_scale = (scale * dt**2)[:, None]
+
+    def maps(self, gyroscopic: np.ndarray, stiffness: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+        from scipy.linalg import expm
+
+        m, dt, system = self.m, self.dt, self._system
+        system[m:2 * m, :m] = self._stiffness
+        if stiffness is not None:
+            system[m:2 * m, :m] -= stiffness * dt**2
+        system[m:2 * m, m:2 * m] = self._damping - gyroscopic * dt
+        exponential = expm(system)
+        return (exponential[:2 * m, :2 * m] * self._transition_scale,
+                exponential[:2 * m, 2 * m:] * self._load_scale)
+
+
+def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: np.ndarray,
+                       dt: float, stiffness: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(transition (2m, 2m), load (2m, m)) of ``CoupledPropagator`` for one G and S."""
+    return CoupledPropagator(eigenvalue, damping, dt).maps(gyroscopic, stiffness)
 
 
 def advance_in_halves(attempt: Callable[[_State, float], tuple[_State | None, str]],

@@ -24,7 +24,7 @@ from collections.abc import Callable
 import numpy as np
 
 from rodsim.methods.base import Model, State, modal_energy_scale, modal_slices
-from rodsim.methods.integrators import coupled_propagator, modal_propagator
+from rodsim.methods.integrators import CoupledPropagator, modal_propagator
 from rodsim.scene.supports import INERTIAL_PATTERN_COUNT
 
 
@@ -70,6 +70,9 @@ class LinearModalStepper:
                 patterns = forcing.world_values[-INERTIAL_PATTERN_COUNT:]
                 self.spin_stiffness = spin_stiffness(model.graph, mass_modes, patterns,
                                                      basis.matrix, basis.fixed_dof)
+        if forcing.motion is not None:
+            self._coupled = CoupledPropagator(self.eigenvalue, self.propagator.damping, self.dt)
+            self._coriolis_rows = self.coriolis.reshape(3, -1)  # one product a step
         a = self.propagator.transition
         self._a = (a[:, 0, 0].copy(), a[:, 0, 1].copy(), a[:, 1, 0].copy(), a[:, 1, 1].copy())
         self._b0 = self.propagator.load[:, 0].copy()
@@ -103,9 +106,8 @@ class LinearModalStepper:
         key, omega, stiffness = self._spin(t)
         self._spin_now = stiffness  # for ``spin_work`` of this step
         if self._maps_key != key:
-            gyroscopic = 2.0 * np.tensordot(omega, self.coriolis, axes=1)
-            self._maps_value = coupled_propagator(self.eigenvalue, self.propagator.damping,
-                                                  gyroscopic, self.dt, stiffness)
+            gyroscopic = 2.0 * (omega @ self._coriolis_rows).reshape(self.coriolis.shape[1:])
+            self._maps_value = self._coupled.maps(gyroscopic, stiffness)
             self._maps_key = key
         return self._maps_value
 
@@ -114,10 +116,11 @@ class LinearModalStepper:
         pose = self.forcing.motion.state(t)
         coefficients = pose.body_coefficients(np.zeros(3))
         omega = pose.body_angular_velocity()
-        key = tuple(np.round(np.concatenate([omega, coefficients[3:]]), 15))
+        key = (*omega.tolist(), *coefficients[3:].tolist())
         stiffness = None
         if self.spin_stiffness is not None:
-            stiffness = np.tensordot(coefficients[3:], self.spin_stiffness, axes=1)
+            count, m, _ = self.spin_stiffness.shape
+            stiffness = (coefficients[3:] @ self.spin_stiffness.reshape(count, -1)).reshape(m, m)
         return key, omega, stiffness
 
     def spin_work(self, state: State, q1: np.ndarray) -> float:

@@ -228,6 +228,22 @@ class Forcing:
         node = np.array([p.value(t) for p in self.node_profiles])
         return world, node
 
+    @cached_property
+    def world_span(self) -> np.ndarray:
+        """(r, P_w) orthonormal rows V spanning the world coefficients at every time:
+        the loads c . W equal (V c) . (V W), a kernel's loads then r patterns, not P_w
+        (with a support, ``coefficient_span`` of its motion for the 15 inertial ones;
+        the identity otherwise)."""
+        count = self.world_values.shape[0]
+        if self.motion is None:
+            return np.eye(count)
+        inertial = self.motion.coefficient_span(self.gravity)
+        static = count - inertial.shape[1]
+        span = np.zeros((static + inertial.shape[0], count))
+        span[:static, :static] = np.eye(static)
+        span[static:, static:] = inertial
+        return span
+
     def body_angular_velocity(self, t: float) -> np.ndarray | None:
         """(3,) rad/s the support's angular velocity in body axes, or None without support."""
         if self.motion is None:

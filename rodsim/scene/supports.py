@@ -21,12 +21,14 @@ support's frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rodsim.config.scenario import SupportConfig
-from rodsim.rotations import exp_map, left_jacobian, log_map
+from rodsim.rotations import compose, exp_map, left_jacobian, skew
 from rodsim.scene.loads import DOF_PER_NODE, Profile
 
 INERTIAL_PATTERN_COUNT = 15
@@ -52,8 +54,11 @@ class MotionState:
     angular_acceleration: np.ndarray
 
     def to_world(self, body_position: np.ndarray) -> np.ndarray:
-        """(n, 3) world positions of body-frame positions (n, 3)."""
-        return (body_position - self.pivot) @ self.rotation.T + self.pivot + self.offset
+        """(n, 3) world positions of body-frame positions (n, 3): Q (x - p) + p + d, as
+        Q x plus one shift (blub_fish: 0.2 ms a frame against 0.77 ms)."""
+        world = body_position @ self.rotation.T
+        world += self.pivot + self.offset - self.rotation @ self.pivot
+        return world
 
     def velocity_to_world(self, body_position: np.ndarray, body_velocity: np.ndarray):
         """(n, 3) world velocities of points at body positions moving at body velocities."""
@@ -74,6 +79,23 @@ class MotionState:
         return self.rotation.T @ self.angular_velocity
 
 
+def _remembered(state):
+    """``state(self, t)`` remembering its last few times: a step asks for the same time
+    three or four times (the loads, the spin, the frame), 30-90 us each."""
+
+    @functools.wraps(state)
+    def remembered(self, t: float) -> MotionState:
+        memo = self._recent_states
+        found = memo.get(t)
+        if found is None:
+            if len(memo) >= 4:
+                memo.clear()
+            found = memo[t] = state(self, t)
+        return found
+
+    return remembered
+
+
 @dataclass(frozen=True)
 class AxisMotion:
     """Rotation at ``rate`` * s_r(t) about ``axis`` through ``pivot``, plus a translation at
@@ -85,12 +107,41 @@ class AxisMotion:
     rate_profile: Profile
     velocity: np.ndarray
     velocity_profile: Profile
+    _recent_states: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
+    def coefficient_span(self, gravity: np.ndarray) -> np.ndarray:
+        """(r, 15) orthonormal rows spanning ``MotionState.body_coefficients`` at every
+        time under ``gravity`` (3,) (any profile): Q turns about the fixed axis n, so the
+        body-frame omega and alpha stay along n and the centrifugal matrix along I - n n^T,
+        and the uniform part Q^T (g s(t) - d'') keeps to the plane and axis the turns of
+        g and the velocity's direction reach. A fish rocking about one axis with neither
+        gravity nor translation needs 2 patterns, not 15."""
+        directions = [v for v in (np.asarray(gravity, dtype=np.float64), self.velocity)
+                      if np.any(v)]
+        spins = self.rate != 0.0
+        if spins and any(np.linalg.norm(np.cross(v, self.axis)) > 1e-14 * np.linalg.norm(v)
+                         for v in directions):
+            directions = list(np.eye(3))  # turned about n, they reach every direction
+        rows = [np.concatenate([v, np.zeros(12)]) for v in directions]
+        if spins:
+            rows.append(np.concatenate([np.zeros(3), self.axis, np.zeros(9)]))
+            centrifugal = np.eye(3) - np.outer(self.axis, self.axis)
+            rows.append(np.concatenate([np.zeros(6), centrifugal.ravel()]))
+        return _orthonormal_rows(rows, INERTIAL_PATTERN_COUNT)
+
+    @functools.cached_property
+    def _cross(self) -> tuple[np.ndarray, np.ndarray]:
+        """([n]x, [n]x^2) of the axis: Q = I + sin t [n]x + (1 - cos t) [n]x^2."""
+        cross = skew(self.axis)
+        return cross, cross @ cross
+
+    @_remembered
     def state(self, t: float) -> MotionState:
         angle = self.rate * self.rate_profile.integral(t)
         rotation_vector = angle * self.axis
+        cross, square = self._cross
         return MotionState(
-            rotation=exp_map(rotation_vector),
+            rotation=np.eye(3) + math.sin(angle) * cross + (1.0 - math.cos(angle)) * square,
             rotation_vector=rotation_vector,
             pivot=self.pivot,
             offset=self.velocity * self.velocity_profile.integral(t),
@@ -112,13 +163,19 @@ class KeyframeMotion:
         from scipy.interpolate import CubicSpline
 
         self.end = float(times[-1])
+        self._recent_states: dict = {}
         self.position = CubicSpline(times, positions, axis=0, bc_type="clamped")
         self.rotation = CubicSpline(times, rotations, axis=0, bc_type="clamped")
+
+    def coefficient_span(self, gravity: np.ndarray) -> np.ndarray:
+        """(15, 15): keyframed turns reach every direction, so every pattern is needed."""
+        return np.eye(INERTIAL_PATTERN_COUNT)
 
     def _omega(self, t: float) -> np.ndarray:
         # Q = exp([theta]): Q' Q^T = [J_l(theta) theta']x, the world angular velocity.
         return left_jacobian(self.rotation(t)) @ self.rotation(t, 1)
 
+    @_remembered
     def state(self, t: float) -> MotionState:
         held = t > self.end
         t = min(max(t, 0.0), self.end)
@@ -135,6 +192,14 @@ class KeyframeMotion:
             acceleration=acceleration, angular_velocity=self._omega(t),
             angular_acceleration=alpha,
         )
+
+
+def _orthonormal_rows(rows: list[np.ndarray], width: int) -> np.ndarray:
+    """(r, width) orthonormal rows spanning ``rows`` (r = their rank; (0, width) if none)."""
+    if not rows:
+        return np.zeros((0, width))
+    _, values, vt = np.linalg.svd(np.array(rows), full_matrices=False)
+    return vt[values > 1e-12 * values[0]]
 
 
 def support_motion(config: SupportConfig) -> AxisMotion | KeyframeMotion:
@@ -250,5 +315,5 @@ def support_frame_velocity(forcing, rest_position: np.ndarray, velocity: np.ndar
 
 def world_rotation_vectors(state: MotionState, body_rotation: np.ndarray) -> np.ndarray:
     """(n, 3) rotation vectors of Q exp([w_i]) for body-frame node rotation vectors (n, 3)."""
-    return log_map(state.rotation @ exp_map(body_rotation))
+    return compose(state.rotation_vector, body_rotation)
 

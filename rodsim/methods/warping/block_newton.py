@@ -64,6 +64,29 @@ def _solve_factored(matrix, component, pivot, values, base):
             total -= matrix[component, row, k] * values[base + k]
         values[base + row] = total / matrix[component, row, row]
 
+# A moving support's coupled load maps, kept out of line: written inside ``_newton`` they
+# slowed the fixed-support step (measured 1.4-1.7x on blub_fish), whose inlined pass
+# LLVM then optimized less well.
+@numba.njit(**JIT)
+def _coupled_trial(q_hat, load_matrices, force, trial, base, m):
+    """trial = q^ + B0 f on the component's slice base .. base + m."""
+    for k in range(base, base + m):
+        total = q_hat[k]
+        for l in range(base, base + m):
+            total += load_matrices[0, k, l] * force[l]
+        trial[k] = total
+
+@numba.njit(**JIT)
+def _coupled_matrix(jacobian, load_matrices, factors, component, base, m):
+    """factors[component] = I - J B0, the Newton matrix of the component's block."""
+    for k in range(m):
+        for l in range(m):
+            total = 0.0
+            for p in range(m):
+                total += jacobian[component, k, p] * load_matrices[0, base + p, base + l]
+            factors[component, k, l] = -total
+        factors[component, k, k] += 1.0
+
 @numba.njit(**INLINE)
 def _newton(size, arguments, work, first_block, last_block, first_component,
             last_component):
@@ -83,7 +106,7 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
      positions, fuse, rotations, fuse_rotations, out) = arguments
     (q_hat, b0, value, jacobian, force, trial, residual, active, placed, empty, scratch,
      factors, pivot, history, history_norm, history_count, renewing, stalled, distance,
-     component_evaluations) = work
+     component_evaluations, coupled, load_matrices) = work
     m = data.shape[2]
     evaluations = 0
     jacobians = 0
@@ -96,8 +119,11 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
         for component in range(first_component, last_component):
             if active[component]:
                 with_jacobian = with_jacobian or renewing[component]
-                for k in range(component * m, component * m + m):
-                    trial[k] = q_hat[k] + b0[k] * force[k]
+                if coupled:
+                    _coupled_trial(q_hat, load_matrices, force, trial, component * m, m)
+                else:
+                    for k in range(component * m, component * m + m):
+                        trial[k] = q_hat[k] + b0[k] * force[k]
         with_positions = fuse and iteration > 0
         with_rotations = fuse_rotations and iteration > 0
         pass_blocks(size, (data, node_index, lane_mode, lane_component, loads, torque,
@@ -138,10 +164,13 @@ def _newton(size, arguments, work, first_block, last_block, first_component,
                 continue
             base = component * m
             if renewing[component]:  # the pass took the Jacobian (asked for)
-                for k in range(m):
-                    for l in range(m):
-                        factors[component, k, l] = -jacobian[component, k, l] * b0[base + l]
-                    factors[component, k, k] += 1.0
+                if coupled:
+                    _coupled_matrix(jacobian, load_matrices, factors, component, base, m)
+                else:
+                    for k in range(m):
+                        for l in range(m):
+                            factors[component, k, l] = -jacobian[component, k, l] * b0[base + l]
+                        factors[component, k, k] += 1.0
                 _factor_small(factors, component, pivot)
                 history_count[component] = 0
             _solve_factored(factors, component, pivot, residual, base)  # z = A0^-1 r
@@ -197,19 +226,28 @@ def _blocked_step(size, arguments):
     ``arguments``: (q, v, transition, load, data, node_index, lane_mode,
     lane_component, loads, torque, coefficients, fixed, guess, use_guess, implicit,
     tolerance, iterations, rest, positions, fuse, rotations, fuse_rotations, components,
-    out, local, component_evaluations)."""
+    out, local, component_evaluations, coupled, free, load_matrices).
+
+    With ``coupled`` (a moving support's Coriolis and spin stiffness couple the modes)
+    the step's free motion (q^, v^) is ``free`` (2, K) and its load maps the full blocks
+    ``load_matrices`` (2, K, K) (B0, B1; zero between components) instead of the diagonal
+    ``transition`` and ``load``."""
     numba.literally(size)
     (q, v, transition, load, data, node_index, lane_mode, lane_component, loads, torque,
      coefficients, fixed, guess, use_guess, implicit, tolerance, iterations, rest,
      positions, fuse, rotations, fuse_rotations, components, out, local,
-     component_evaluations) = arguments
+     component_evaluations, coupled, free, load_matrices) = arguments
     count = q.shape[0]
     m = data.shape[2]
     # Flags known at run time only: literal True/False would make numba compile
     # ``whole_pass`` once per combination (35 s each, measured), not once.
     yes, no = count >= 0, count < 0
-    q_hat = transition[:, 0, 0] * q + transition[:, 0, 1] * v
-    v_hat = transition[:, 1, 0] * q + transition[:, 1, 1] * v
+    if coupled:
+        q_hat = free[0].copy()
+        v_hat = free[1].copy()
+    else:
+        q_hat = transition[:, 0, 0] * q + transition[:, 0, 1] * v
+        v_hat = transition[:, 1, 0] * q + transition[:, 1, 1] * v
     b0 = load[:, 0]
     b1 = load[:, 1]
     value = np.empty(count)
@@ -240,7 +278,7 @@ def _blocked_step(size, arguments):
                 np.empty((components, iterations, m)), np.empty((components, iterations)),
                 np.zeros(components, dtype=np.int64), np.empty(components, dtype=np.bool_),
                 np.empty(components, dtype=np.bool_), np.empty(components),
-                component_evaluations)
+                component_evaluations, coupled, load_matrices)
         step_arguments = arguments[:22] + (out,)
         # Block by block (``local``) or all blocks as one group; one call site, so that
         # the inlined pass is compiled once.
@@ -256,10 +294,15 @@ def _blocked_step(size, arguments):
             jacobians = max(jacobians, group[1])
             converged = converged and group[2]
         evaluations += most
-    for k in range(count):
-        out[0, k] = q_hat[k] + b0[k] * force[k]
-        out[1, k] = v_hat[k] + b1[k] * force[k]
-        out[2, k] = force[k]
+    if coupled:
+        _coupled_trial(q_hat, load_matrices, force, out[0], 0, count)
+        _coupled_trial(v_hat, load_matrices[1:], force, out[1], 0, count)
+        out[2] = force
+    else:
+        for k in range(count):
+            out[0, k] = q_hat[k] + b0[k] * force[k]
+            out[1, k] = v_hat[k] + b1[k] * force[k]
+            out[2, k] = force[k]
     written = False
     if fuse and implicit:
         for component in range(components):  # exactly where its positions were made

@@ -19,6 +19,7 @@ if HAVE_NUMBA:
     from rodsim.methods.warping.block_pass import PASSES
 
 _NO_ROWS = np.empty((1, 3))
+_NO_FREE, _NO_MAPS = np.empty((2, 1)), np.empty((2, 1, 1))
 
 
 def _no_loads(modes: BlockedModes) -> np.ndarray:
@@ -89,7 +90,8 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
                  implicit: bool, tolerance: float, iterations: int,
                  positions: np.ndarray | None, torque: bool | None = None,
                  component_evaluations: np.ndarray | None = None,
-                 rotations: np.ndarray | None = None) -> StepResult:
+                 rotations: np.ndarray | None = None,
+                 coupled: tuple | None = None) -> StepResult:
     """One compiled modal warping step over blocked modes (numba only).
 
     ``positions`` (n, 3): when given (the force nodes are all the nodes), it receives the
@@ -99,7 +101,9 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
     evaluations than it saves: ``rodsim.methods.warping.stepper.WarpingStepper.step``). ``torque``:
     ``has_torque(loads)`` when known (found from ``loads`` otherwise).
     ``component_evaluations`` (component_count,) int64: receives the force evaluations
-    each component took.
+    each component took. ``coupled`` (q^, v^ (K,), B0, B1 (K, K)): the free motion and
+    load maps of a step whose modes a moving support couples (``linear_modal``'s
+    ``_maps``), used instead of ``propagator``'s diagonal ones.
     """
     count = q.shape[0]
     out = np.empty((3, count))
@@ -107,6 +111,11 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
         component_evaluations = np.empty(modes.component_count, dtype=np.int64)
     use_guess = guess is not None
     fuse = positions is not None
+    if coupled is None:
+        free, load_matrices = _NO_FREE, _NO_MAPS
+    else:
+        q_hat, v_hat, b0, b1 = coupled
+        free, load_matrices = np.stack([q_hat, v_hat]), np.stack([b0, b1])
     evaluations, converged, written, jacobians = STEPS[modes.data.shape[3]]((
         q, v, propagator.transition, propagator.load, modes.data,
         modes.node_index, modes.lane_mode, modes.lane_component, loads,
@@ -115,5 +124,5 @@ def blocked_step(propagator, q, v, *, modes: BlockedModes, loads: np.ndarray,
         positions if fuse else _NO_ROWS, fuse,
         rotations if fuse and rotations is not None else _NO_ROWS,
         fuse and rotations is not None, modes.component_count, out, modes.local,
-        component_evaluations))
+        component_evaluations, coupled is not None, free, load_matrices))
     return StepResult(out[0], out[1], out[2], evaluations, jacobians, converged, written)

@@ -15,10 +15,11 @@ node frames, positions by the closed-form warp (SPEC §2).
 - ``modal_warping_explicit``: the straightforward method, forces rotated by the frames of
   the step's start. At dt = 1/30 and heavy loads its lag turns into a limit cycle.
 
-Kernels. Graphs of fewer than ``vectorized.SMALL_NODES`` nodes (the paper's rods), runs
-with a moving support and machines without numba step in vectorized numpy
-(``.vectorized``): no compile, no numba import, and for small graphs about as fast. The
-others use the compiled kernels. The choice depends on the inputs only (never on what
+Kernels. Graphs of fewer than ``vectorized.SMALL_NODES`` nodes (the paper's rods) and
+machines without numba step in vectorized numpy (``.vectorized``): no compile, no numba
+import, and for small graphs about as fast. The others use the compiled kernels, with a
+moving support too (its coupled free motion and load maps, m x m, made in numpy and
+handed to the compiled Newton). The choice depends on the inputs only (never on what
 numba's cache holds), so a scene gives the same result on its first run and its second,
 and ``kernels`` ("numpy" or "numba") is recorded in the trajectory.
 
@@ -64,7 +65,7 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
                           coefficients: np.ndarray, fixed: np.ndarray,
                           positions: np.ndarray | None, order: np.ndarray | None = None,
                           propagator=None, component_evaluations: np.ndarray | None = None,
-                          rotations: np.ndarray | None = None):
+                          rotations: np.ndarray | None = None, coupled: tuple | None = None):
     """One compiled modal-warping step (``blocks.blocked_step``) of ``stepper``, with its
     bookkeeping: caches the positions the step wrote and counts force evaluations, Jacobians
     and unconverged steps; ``rotations`` (with ``positions``) receive the nodes' rotation
@@ -72,8 +73,9 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
     ``layout.has_torque(loads)``, found once by the stepper. ``order`` (K,): where
     ``modes`` hold the modes in another order, the mode of the basis at each of their
     places, and ``propagator`` the stepper's in that order (``component_evaluations`` is
-    then in that order too). Returns (q, q_dot, force) at the step's end, in the basis's
-    order."""
+    then in that order too). ``coupled``: a moving support's free motion and load maps
+    (``blocks.blocked_step``; a global basis only). Returns (q, q_dot, force) at the
+    step's end, in the basis's order."""
     from rodsim.methods.warping.blocks import blocked_step
 
     solver = stepper.model.solver
@@ -86,7 +88,7 @@ def compiled_warping_step(stepper, state: State, *, modes, loads, torque: bool,
         coefficients=coefficients, fixed=fixed, guess=guess,
         implicit=stepper.implicit, tolerance=solver.tolerance,
         iterations=solver.iterations, positions=positions, torque=torque,
-        component_evaluations=component_evaluations, rotations=rotations)
+        component_evaluations=component_evaluations, rotations=rotations, coupled=coupled)
     q1, v1, force = result.q, result.v, result.force
     if order is not None:
         q1, v1, force = (_unpermuted(values, order) for values in (q1, v1, force))
@@ -107,13 +109,11 @@ def _unpermuted(values: np.ndarray, order: np.ndarray) -> np.ndarray:
 
 
 
-def choose_kernels(node_count: int, forcing) -> str:
+def choose_kernels(node_count: int) -> str:
     """"numba" (the compiled blocked kernels) or "numpy" (``.vectorized``) for a graph of
-    ``node_count`` nodes under ``forcing``: numpy below ``vectorized.SMALL_NODES`` nodes,
-    with a moving support (its coupled load maps step in numpy at any size) and without
-    numba installed."""
-    if (node_count < vectorized.SMALL_NODES or forcing.motion is not None
-            or not compiled.HAVE_NUMBA):
+    ``node_count`` nodes: numpy below ``vectorized.SMALL_NODES`` nodes and without numba
+    installed. A moving support's coupled load maps step in either."""
+    if node_count < vectorized.SMALL_NODES or not compiled.HAVE_NUMBA:
         return "numpy"
     return "numba"
 
@@ -129,7 +129,7 @@ class WarpingStepper(LinearModalStepper):
         self.method = ("modal_warping" if implicit else "modal_warping_explicit") + (
             "_edges" if stitched else "")
         node_count = self.rest.shape[0]
-        self.kernels = kernels or choose_kernels(node_count, self.forcing)
+        self.kernels = kernels or choose_kernels(node_count)
         if self.kernels == "numba" and not compiled.HAVE_NUMBA:
             raise ValueError("the numba kernels need numba (the 'fast' extra)")
         self.stitcher = None
@@ -154,7 +154,13 @@ class WarpingStepper(LinearModalStepper):
         world = self.world_phi.shape[0]
         self._world_rows = self.world_phi.reshape(6 * world, m)
         self._world_psi_rows = self.world_psi.reshape(3 * world, m)
-        self._load_rows = self.world_values.reshape(self.world_values.shape[0], 6 * world)
+        # The kernels' loads: the patterns' span (``Forcing.world_span``: with a support,
+        # the inertial patterns its motion reaches, e.g. 2 of 15 for a rocking base;
+        # each pattern is read at every node of every force evaluation).
+        self._span = None if self.forcing.motion is None else self.forcing.world_span
+        kernel_values = self.world_values if self._span is None else np.ascontiguousarray(
+            np.tensordot(self._span, self.world_values, axes=1))
+        self._load_rows = kernel_values.reshape(kernel_values.shape[0], 6 * world)
         self._fused = self.forcing.world_nodes.size == node_count and bool(
             np.array_equal(self.forcing.world_nodes, np.arange(node_count)))
         if self.spin_stiffness is not None:
@@ -172,15 +178,17 @@ class WarpingStepper(LinearModalStepper):
             nodes = self.forcing.world_nodes
             self._force_blocks = self._blocks if self._fused else block_modes(
                 self.phi[nodes], self.rest[nodes], nodes)
-            self._block_loads = block_loads(self._force_blocks, self.world_values)
+            self._block_loads = block_loads(self._force_blocks, kernel_values)
             self._torque = has_torque(self._block_loads)
 
     def step(self, state: State) -> State:
         t_mid = state.time + 0.5 * self.dt
         world_c, node_c = self.forcing.coefficients(t_mid)
+        if self._span is not None:
+            world_c = self._span @ world_c  # the coefficients of the kernels' patterns
         fixed = node_c @ self.node_modal  # follower loads: constant in the node frames
         maps = self._maps(t_mid)
-        if self.kernels == "numba" and maps is None:
+        if self.kernels == "numba":
             # The Newton matrix is renewed every step: carrying it across steps was measured
             # to cost more force evaluations than the Jacobian saves (fish, 8 modes, tolerance
             # 1e-8: with Broyden updates 3.0 evaluations per step against 2.02 and one
@@ -188,10 +196,12 @@ class WarpingStepper(LinearModalStepper):
             fused = self._fused and self.implicit
             positions = np.empty_like(self.rest) if fused else None
             rotations = np.empty_like(self.rest) if fused and self._fuse_rotations else None
+            coupled = None if maps is None else (*self._free_motion(state, maps),
+                                                 *self._load_maps(maps))
             q1, v1, force = compiled_warping_step(
                 self, state, modes=self._force_blocks, loads=self._block_loads,
                 torque=self._torque, coefficients=world_c, fixed=fixed, positions=positions,
-                rotations=rotations)
+                rotations=rotations, coupled=coupled)
         else:
             q1, v1, force = self._step_numpy(state, world_c, fixed, maps)
         work = state.work + float(force @ (q1 - state.q))
@@ -219,13 +229,7 @@ class WarpingStepper(LinearModalStepper):
         return out
 
     def _force(self, q, world_c, fixed, *, with_jacobian: bool):
-        """(m,) modal force at amplitudes q and its Jacobian (or None)."""
-        if self.kernels == "numba":
-            from rodsim.methods.warping.kernels import rotated_force
-
-            value, jacobian = rotated_force(self.world_phi, self.world_psi, self.world_values,
-                                            world_c, q, with_jacobian=with_jacobian)
-            return value + fixed, jacobian
+        """(m,) modal force at amplitudes q and its Jacobian (or None), in numpy."""
         turns = vectorized.NodeTurns(self._world_psi_rows, q)
         loads = (world_c @ self._load_rows).reshape(-1, 2, 3)
         value, jacobian = vectorized.force(turns, self._world_rows, self.world_phi,
