@@ -144,29 +144,51 @@ def log_map(rotation: np.ndarray) -> np.ndarray:
     return result
 
 
-def _quaternion(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cos(t/2), sin(t/2) n) of rotation vectors w (..., 3): sinc keeps small t exact."""
-    t = np.sqrt(np.einsum("...i,...i->...", w, w))
-    return np.cos(0.5 * t), (0.5 * np.sinc(t / (2.0 * np.pi)))[..., None] * w
+def _quaternions(w: np.ndarray) -> np.ndarray:
+    """(..., 4) unit quaternions (cos(t/2), sin(t/2) n) of rotation vectors w (..., 3)."""
+    half = 0.5 * np.sqrt(_squared_norm(w))
+    out = np.empty((*w.shape[:-1], 4))
+    out[..., 0] = np.cos(half)
+    small = half < 1e-4  # sin(h) / (2 h) = (1 - h^2 / 6) / 2 to 1e-17 there
+    ratio = np.where(small, 0.5 - half**2 / 12.0,
+                     np.sin(half) / np.where(small, 1.0, 2.0 * half))
+    out[..., 1:] = ratio[..., None] * w
+    return out
+
+
+def _squared_norm(v: np.ndarray) -> np.ndarray:
+    """|v|^2 over the last axis of length 3 (a reduction over it is several times slower)."""
+    return v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1] + v[..., 2] * v[..., 2]
+
+
+def _left_product(quaternion: np.ndarray) -> np.ndarray:
+    """(4, 4) L with L p = quaternion * p (Hamilton product) for p as a column."""
+    s, x, y, z = quaternion
+    return np.array([[s, -x, -y, -z], [x, s, -z, y], [y, z, s, -x], [z, -y, x, s]])
 
 
 def compose(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     """Rotation vectors (..., 3) of exp([first]) exp([second]), angle in [0, pi].
 
-    By the unit quaternions' product: about 15 array operations, no 3 x 3 matrices
-    (a stored frame's rotations on a moving support, 10,786 nodes: ~10x faster than
-    log_map(exp_map(first) @ exp_map(second)), to a few ulp of the angle).
+    By the unit quaternions' product (for one ``first`` and many ``second``, as a stored
+    frame's rotations on a moving support, one (n, 4) x (4, 4) product): no 3 x 3
+    matrices, several times faster than log_map(exp_map(first) @ exp_map(second)) on
+    blub_fish's 10,786 nodes, to a few ulp of the angle.
     """
     first, second = (np.asarray(w, dtype=np.float64) for w in (first, second))
-    s1, v1 = _quaternion(first)
-    s2, v2 = _quaternion(second)
-    s = s1 * s2 - np.einsum("...i,...i->...", v1, v2)
-    v = s1[..., None] * v2 + s2[..., None] * v1 + np.cross(v1, v2)
+    right = _quaternions(second)
+    if first.ndim == 1:
+        product = right @ _left_product(_quaternions(first)).T
+    else:
+        left = _quaternions(first)
+        product = np.einsum("...ij,...j->...i", np.moveaxis(_left_product(
+            np.moveaxis(left, -1, 0)), (0, 1), (-2, -1)), right)
+    s, v = product[..., 0], product[..., 1:]
     flip = np.where(s < 0.0, -1.0, 1.0)  # q and -q are one rotation: keep t <= pi
-    s, v = flip * s, flip[..., None] * v
-    size = np.sqrt(np.einsum("...i,...i->...", v, v))  # sin(t/2)
+    s = flip * s
+    size = np.sqrt(_squared_norm(v))  # sin(t/2)
     # t / sin(t/2) = 2 atan2(sin(t/2), cos(t/2)) / sin(t/2); -> 2 / cos(t/2) as t -> 0
     tiny = size < 1e-8  # there the ratio's next term, size^2 / 3, is below 1e-16
     ratio = np.where(tiny, 2.0 / np.where(tiny, s, 1.0),
                      2.0 * np.arctan2(size, s) / np.where(tiny, 1.0, size))
-    return ratio[..., None] * v
+    return (flip * ratio)[..., None] * v
