@@ -39,6 +39,11 @@ rotation times velocity; nil at first order on the Southwell scene, not measured
 fig. 3 / fig. 6), and what ``rodsim.scene.spin_stiffness`` leaves out (the prestress's
 moments and shear, the uniform loads' prestress).
 
+The compiled kernels read every load pattern at every node of every force evaluation, so
+they get the inertial patterns' span (``Forcing.world_span``: 2 of 15 for the fish's base
+rocking about one axis without gravity, 5 for the helix's sphere under gravity), and the
+coupled free motion and load maps of the step (``blocks.blocked_step``'s ``coupled``).
+
 Every step is exact for the load it holds, so the modal energy balance holds to rounding
 as for ``linear_modal``. A per-component basis (hair) steps in ``.components``.
 """
