@@ -287,9 +287,12 @@ def evaluate_case(out: Path, axis: str, label: str, case: Case, small: Case) -> 
     work = -(energy["gravity"] - energy["gravity"][0])
     if tags["tip_torque"]:
         node = np.array([tags["tip_node"]])
+        # along the rod from its clamp (node 0): a sudden torque turns the tip by up to
+        # pi between frames, too far to count the turns in time
         work = work + point_load_work(run.node_position, run.node_rotation, node,
                                       np.zeros((1, 3)),
-                                      np.array([[tags["tip_torque"], 0.0, 0.0]]))
+                                      np.array([[tags["tip_torque"], 0.0, 0.0]]),
+                                      path=np.arange(tags["tip_node"] + 1))
     with np.errstate(all="ignore"):
         physical = energy_excess(mechanical, work)
         model = energy_excess(mechanical, energy["work"])

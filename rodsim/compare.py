@@ -158,35 +158,49 @@ def energy_excess(mechanical: np.ndarray, work: np.ndarray) -> EnergyCheck:
     return EnergyCheck(excess=float(np.max(excess)), scale=scale)
 
 
-def unwrapped_rotations(rotations: np.ndarray) -> np.ndarray:
-    """(T, P, 3) rotation vectors made continuous in time: each frame's vector, a rotation
-    by |w| about w / |w|, replaced by the equivalent one (|w| + 2 pi k) along the same
-    axis nearest the frame before's. A method that stores vectors of at most pi (a frame's
-    rotation, as modal_chain does) then gives the accumulated turn of a node turning about
-    a fixed axis, 10 turns and not 10 turns modulo one, where it turns less than pi from
-    one stored frame to the next (a sudden end torque on the paper rod turns its tip
-    faster: its 72 Hz torsion mode at 30 frames/s)."""
-    out = np.array(rotations, dtype=np.float64)
+def unwrapped_rotations(rotations: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Rotation vectors (..., 3) made continuous along ``axis``: each vector, a rotation by
+    |w| about w / |w|, replaced by the equivalent one (|w| + 2 pi k) along the same axis
+    nearest its predecessor's.
+
+    Along time (axis 0 of (T, P, 3)): a method that stores vectors of at most pi (a
+    frame's rotation, as modal_chain does) then gives the accumulated turn of a node
+    turning about a fixed axis, 10 turns and not 10 turns modulo one, where it turns less
+    than pi from one stored frame to the next. Along a path of nodes from a clamped one
+    (axis 1 of (T, N, 3), the nodes in the path's order) it needs only neighbours less
+    than pi apart, however far a frame turns from the one before (a sudden end torque on
+    the paper rod turns its tip by up to pi between frames: its 72 Hz torsion mode at 30
+    frames/s)."""
+    out = np.moveaxis(np.array(rotations, dtype=np.float64), axis, 0)
     for t in range(1, out.shape[0]):
         angle = np.linalg.norm(out[t], axis=-1)
         turning = angle > 0.0
-        axis = np.where(turning[:, None], out[t] / np.where(turning, angle, 1.0)[:, None], 0.0)
-        along = np.einsum("pk,pk->p", axis, out[t - 1])
+        direction = np.where(turning[..., None],
+                             out[t] / np.where(turning, angle, 1.0)[..., None], 0.0)
+        along = np.einsum("...k,...k->...", direction, out[t - 1])
         k = np.round((along - angle) / (2.0 * np.pi))
-        out[t] = np.where(turning[:, None], (angle + 2.0 * np.pi * k)[:, None] * axis, out[t])
-    return out
+        out[t] = np.where(turning[..., None], (angle + 2.0 * np.pi * k)[..., None] * direction,
+                          out[t])
+    return np.moveaxis(out, 0, axis)
 
 
 def point_load_work(positions: np.ndarray, rotations: np.ndarray | None, nodes: np.ndarray,
-                    force: np.ndarray, torque: np.ndarray) -> np.ndarray:
+                    force: np.ndarray, torque: np.ndarray, *,
+                    path: np.ndarray | None = None) -> np.ndarray:
     """(T,) work (J) of constant dead loads on ``nodes`` (P,): ``force`` (P, 3) N through the
     displacements of ``positions`` (T, N, 3) m from frame 0, plus ``torque`` (P, 3) N m
     through the rotation vectors (T, N, 3) rad, made continuous (``unwrapped_rotations``;
-    exact for rotation about a fixed axis)."""
+    exact for rotation about a fixed axis): along ``path`` (nodes from a clamped one, which
+    never turns, through every loaded node) where given, else in time."""
     moved = positions[:, nodes] - positions[:1, nodes]
     work = np.einsum("tpk,pk->t", moved, force)
     if rotations is not None and np.any(torque):
-        turns = unwrapped_rotations(rotations[:, nodes])
+        if path is None:
+            turns = unwrapped_rotations(rotations[:, nodes])
+        else:
+            along = unwrapped_rotations(rotations[:, path], axis=1)
+            place = {int(node): index for index, node in enumerate(path)}
+            turns = along[:, [place[int(node)] for node in nodes]]
         work = work + np.einsum("tpk,pk->t", turns - turns[:1], torque)
     return work
 

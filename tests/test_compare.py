@@ -167,6 +167,26 @@ def test_torque_work_counts_whole_turns_of_rotation_vectors_stored_within_pi():
     np.testing.assert_allclose(work, angle * float(torque[0] @ axis), rtol=0, atol=1e-12)
 
 
+def test_torque_work_counts_whole_turns_along_the_rod_when_frames_turn_far():
+    """A clamped rod of 41 nodes twisted uniformly to 10 turns at its tip, its stored
+    frames turning the tip by 4.2 rad each (more than time can unwrap): along the rod,
+    neighbours 1.6 rad apart, the tip's accumulated angle is whole, and the torque's work
+    T . axis times it."""
+    axis = np.array([1.0, 0.0, 0.0])
+    tip_angle = np.linspace(0.0, 20.0 * np.pi, 16)  # 4.19 rad a frame
+    share = np.linspace(0.0, 1.0, 41)  # the twist grows along the rod
+    wrapped = np.angle(np.exp(1j * tip_angle[:, None] * share[None, :]))
+    rotations = wrapped[:, :, None] * axis
+    torque = np.array([[0.3, 0.0, 0.0]])
+    positions = np.zeros((tip_angle.size, 41, 3))
+    work = compare.point_load_work(positions, rotations, np.array([40]), np.zeros((1, 3)),
+                                   torque, path=np.arange(41))
+    np.testing.assert_allclose(work, 0.3 * tip_angle, rtol=0, atol=1e-12)
+    in_time = compare.point_load_work(positions, rotations, np.array([40]), np.zeros((1, 3)),
+                                      torque)
+    assert abs(in_time[-1] - 0.3 * tip_angle[-1]) > 1.0  # time alone cannot count them
+
+
 # -- the command -------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def rod(tmp_path_factory):
