@@ -218,7 +218,10 @@ CAUSES: tuple[tuple[str, tuple[str, ...], str, Callable[[dict], bool], str], ...
      "an end torque, a steel rod's bending modes): the integrator's own energy account "
      "exceeds the work, then its numerical damping removes the excess and the state "
      "converges. Measured on the 3-turn twist with linear_full: the peak mechanical energy "
-     "exceeds the work by 11.7 times the work at spectral_radius 0.5, by 0 at 1 (Newmark)."),
+     "exceeds the work by 11.7 times the work at spectral_radius 0.5, by 0 at 1 (Newmark). "
+     "modal_chain's 3-turn twist: 0.705 J of kinetic and strain energy after the first "
+     "step against 0.271 J of work (the torque's turns counted along the rod, equal to the "
+     "method's own account), the settled state 8.7e-7 L from the dt 1e-3 s run."),
     ("C6", ("modal_chain",), "finite",
      lambda r: "ran away" in r.get("message", "") and r.get("small_dt_complete") is False,
      "modal_chain diverged within 16 to 32 steps at every dt under an end torque about the "
