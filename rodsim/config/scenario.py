@@ -13,6 +13,7 @@ naming the file and the key path.
 | `...point[].frame` | `world` (fixed direction) or `node` (turns with the node) | `world` |
 | `...point[].profile` | time profile multiplying the load (below) | `constant` |
 | `initial.velocity[]` | `nodes`/`select` (all), `velocity`, `angular_velocity`, `center` | 0 |
+| `initial.rotation` | `{axis, angle (rad), center (m)}`: rest shape turned, nonlinear_full | none |
 | `support.rotation` | `{axis, rate (rad/s), center (m), profile}` of the rigid support | none |
 | `support.translation` | `{velocity (m/s), profile}`; combines with `rotation` | none |
 | `support.keyframes[]` | `{time (s), position (m), rotation (rad vector)}`, C2 spline | none |
@@ -136,6 +137,17 @@ class InitialVelocityConfig:
 
 
 @dataclass(frozen=True)
+class InitialTurnConfig:
+    """``initial.rotation``: the run starts from the rest shape turned by ``angle`` (rad)
+    about ``axis`` (unit) through ``center`` (m), a pendulum's start angle."""
+
+    axis: Vector3
+    angle: float
+    center: Vector3
+    key_path: str
+
+
+@dataclass(frozen=True)
 class RotationMotionConfig:
     """Rotation about ``axis`` (unit) through ``center`` at ``rate`` (rad/s) times the profile."""
 
@@ -222,6 +234,7 @@ class ScenarioConfig:
     method: str
     output: OutputConfig
     initial_velocity: tuple[InitialVelocityConfig, ...] = ()
+    initial_turn: InitialTurnConfig | None = None
     support: SupportConfig | None = None
     solver: SolverConfig = SolverConfig()
     checks: ChecksConfig = ChecksConfig()
@@ -314,9 +327,19 @@ def _read_time(node: Mapping) -> TimeConfig:
     return TimeConfig(dt=dt, steps=steps)
 
 
-def _read_initial(node: Mapping | None) -> tuple[InitialVelocityConfig, ...]:
+def _read_initial(node: Mapping | None
+                  ) -> tuple[tuple[InitialVelocityConfig, ...], InitialTurnConfig | None]:
+    """``initial``: its velocities and its turn of the rest shape (None when absent)."""
     if node is None:
-        return ()
+        return (), None
+    turn = None
+    rotation = node.child("rotation", None)
+    if rotation is not None:
+        turn = InitialTurnConfig(axis=_unit(rotation, "axis"),
+                                 angle=rotation.take_float("angle"),
+                                 center=rotation.take_vector("center", ZERO),
+                                 key_path=rotation.path)
+        rotation.finish()
     entries = []
     for item in node.children("velocity", []):
         entries.append(InitialVelocityConfig(
@@ -328,7 +351,7 @@ def _read_initial(node: Mapping | None) -> tuple[InitialVelocityConfig, ...]:
         ))
         item.finish()
     node.finish()
-    return tuple(entries)
+    return tuple(entries), turn
 
 
 def _unit(node: Mapping, key: str) -> Vector3:
@@ -496,6 +519,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
     if analysis == "static" and method not in STATIC_METHODS:
         raise root.error(f"method {method} has no static solve; use method: "
                          f"{' or '.join(STATIC_METHODS)} with analysis: static", "analysis")
+    initial_velocity, initial_turn = _read_initial(root.child("initial", None))
     config = ScenarioConfig(
         loads=_read_loads(root.child("loads", None)),
         damping=_read_damping(root.child("damping", None)),
@@ -503,7 +527,8 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
               else None),
         method=method,
         output=_read_output(root.child("output", None)),
-        initial_velocity=_read_initial(root.child("initial", None)),
+        initial_velocity=initial_velocity,
+        initial_turn=initial_turn,
         support=_read_support(root.child("support", None), path.parent),
         solver=_read_solver(root.child("solver", None)),
         checks=_read_checks(root.child("checks", None)),

@@ -1,0 +1,102 @@
+"""``initial.rotation``: a run started from the turned rest shape (issue 20's pinned
+pendulum start angle), checked against the exact large-amplitude pendulum, and the
+starts the constraints cannot hold refused before anything runs."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+
+import numpy as np
+import pytest
+
+from rodsim.cli import main as cli
+from rodsim.reference import pendulum
+from rodsim.storage.trajectory_file import read_trajectory
+
+LENGTH = 0.2  # m
+DT = 0.002  # s
+# E = 2 GPa: the rod's first flexible mode is 70 times faster than its swing, so it swings
+# as the rigid rod of rodsim.reference.pendulum.
+STRUCTURE = """\
+geometry:
+  line: {start: [0.0, 0.0, 0.0], end: [0.2, 0.0, 0.0], nodes: 9}
+section: {shape: circle, diameter: 0.004}
+material: {density: 1100.0, youngs_modulus: 2.0e9, poisson_ratio: 0.3}
+constraints:
+  - {nodes: [0], fix: FIX}
+modes: {count: 4}
+"""
+
+
+def _graph(folder, fix="position"):
+    structure = folder / f"rod_{fix}.yaml"
+    structure.write_text(STRUCTURE.replace("FIX", fix))
+    graph = folder / f"rod_{fix}.h5"
+    assert cli(["build", "--config", str(structure), "-o", str(graph)]) == 0
+    return graph
+
+
+def _scenario(folder, *, angle: float, method="nonlinear_full", center="[0.0, 0.0, 0.0]",
+              duration=0.9, name="scenario.yaml"):
+    path = folder / name
+    path.write_text(textwrap.dedent(f"""\
+        loads: {{gravity: [0.0, -9.8, 0.0]}}
+        time: {{dt: {DT}, duration: {duration}}}
+        method: {method}
+        solver: {{spectral_radius: 1.0}}
+        initial:
+          rotation: {{axis: [0.0, 0.0, 1.0], angle: {angle!r}, center: {center}}}
+        output: {{every: 1, fields: [position], energy: false}}
+        """))
+    return path
+
+
+@pytest.mark.parametrize("degrees", [60.0, 120.0])
+def test_a_pendulum_released_from_a_turned_start_keeps_the_exact_period(tmp_path, degrees):
+    """The rod pinned at its end, lying along +x at rest (90 degrees from the downward
+    vertical), turned about z so that it starts at 60 or 120 degrees and released from
+    rest: the tip angle's two crossings of the vertical are half the exact period apart
+    (the elliptic integral's 1.0732 and 1.3729 times the small-angle period), within
+    0.1%, and the pin stays put. The start frame is the turned shape itself."""
+    graph = _graph(tmp_path)
+    turn = math.radians(degrees - 90.0)
+    output = tmp_path / "swing.h5"
+    assert cli(["run", str(_scenario(tmp_path, angle=turn)), "--graph", str(graph),
+                "-o", str(output)]) == 0
+    run = read_trajectory(output)
+    tip = run.node_position[:, -1]
+    angle = np.arctan2(tip[:, 0], -tip[:, 1])  # from the downward vertical
+    assert angle[0] == pytest.approx(math.radians(degrees), abs=1e-12)
+    cross = np.flatnonzero(np.sign(angle[:-1]) != np.sign(angle[1:]))
+    times = run.time[cross] + DT * angle[cross] / (angle[cross] - angle[cross + 1])
+    assert times.size == 2  # down through the vertical, and back
+    expected = pendulum.period(LENGTH, math.radians(degrees), gravity=9.8)
+    assert 2.0 * (times[1] - times[0]) == pytest.approx(expected, rel=1e-3)
+    assert np.abs(run.node_position[:, 0]).max() == 0.0  # the pin
+
+
+@pytest.mark.parametrize("case, message", [
+    ({"method": "modal_warping"}, "method modal_warping starts from the rest shape"),
+    ({"fix": "all"}, "node 0 has fixed rotations (clamped)"),
+    ({"center": "[0.05, 0.0, 0.0]"}, "the turn moves pinned node 0 by"),
+])
+def test_starts_the_model_cannot_hold_are_refused_with_one_line(tmp_path, capsys, case,
+                                                                message):
+    """Exit 2 and one line naming initial.rotation and the fix; no output written."""
+    graph = _graph(tmp_path, case.get("fix", "position"))
+    modes = []
+    if case.get("method", "nonlinear_full") != "nonlinear_full":
+        structure = tmp_path / "rod_position.yaml"
+        modes_path = tmp_path / "modes.h5"
+        assert cli(["modes", str(graph), "--config", str(structure), "-o",
+                    str(modes_path)]) == 0
+        modes = ["--modes", str(modes_path)]
+    scenario = _scenario(tmp_path, angle=0.5, method=case.get("method", "nonlinear_full"),
+                         center=case.get("center", "[0.0, 0.0, 0.0]"))
+    capsys.readouterr()
+    output = tmp_path / "out.h5"
+    assert cli(["run", str(scenario), "--graph", str(graph), *modes, "-o", str(output)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "initial.rotation" in error[0] and message in error[0]
+    assert not output.exists()
