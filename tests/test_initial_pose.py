@@ -79,7 +79,7 @@ def test_a_pendulum_released_from_a_turned_start_keeps_the_exact_period(tmp_path
 @pytest.mark.parametrize("case, message", [
     ({"method": "modal_warping"}, "method modal_warping starts from the rest shape"),
     ({"fix": "all"}, "node 0 has fixed rotations (clamped)"),
-    ({"center": "[0.05, 0.0, 0.0]"}, "the turn moves pinned node 0 by"),
+    ({"center": "[0.05, 0.0, 0.0]"}, "the start moves fixed node 0 by"),
 ])
 def test_starts_the_model_cannot_hold_are_refused_with_one_line(tmp_path, capsys, case,
                                                                 message):
@@ -100,3 +100,49 @@ def test_starts_the_model_cannot_hold_are_refused_with_one_line(tmp_path, capsys
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "initial.rotation" in error[0] and message in error[0]
     assert not output.exists()
+
+
+PAPER = """\
+geometry:
+  line: {start: [0.0, 0.0, 0.0], end: [0.2, 0.0, 0.0], nodes: 32}
+section: {shape: circle, diameter: 0.004}
+material: {density: 1100.0, youngs_modulus: 11.0e6, poisson_ratio: 0.5}
+constraints:
+  - {nodes: [0], fix: all}
+modes: {count: 8}
+"""
+
+
+def test_a_run_restarted_from_a_settled_state_stays_there(tmp_path, capsys):
+    """The paper rod's static equilibrium under 9.8 m/s^2 (nonlinear_full, analysis:
+    static: the tip 0.56 L down, far from rest), then 100 steps of dynamics at dt = 1/30
+    started from its last frame (``initial.from``): no node moves more than 1e-9 L. A
+    frame of another graph is refused with one line."""
+    structure = tmp_path / "paper.yaml"
+    structure.write_text(PAPER)
+    graph = tmp_path / "paper.h5"
+    assert cli(["build", "--config", str(structure), "-o", str(graph)]) == 0
+    static = tmp_path / "static.yaml"
+    static.write_text("loads: {gravity: [0.0, -9.8, 0.0]}\nmethod: nonlinear_full\n"
+                      "analysis: static\noutput: {fields: [position, rotation]}\n")
+    settled = tmp_path / "settled.h5"
+    assert cli(["run", str(static), "--graph", str(graph), "-o", str(settled)]) == 0
+    start = read_trajectory(settled).node_position[-1]
+    assert -start[-1, 1] > 0.5 * LENGTH  # far from the rest shape
+    restart = tmp_path / "restart.yaml"
+    restart.write_text("loads: {gravity: [0.0, -9.8, 0.0]}\nmethod: nonlinear_full\n"
+                       "time: {dt: 0.0333333333333333, steps: 100}\n"
+                       "initial: {from: {file: settled.h5}}\n"
+                       "output: {every: 1, fields: [position], energy: false}\n")
+    output = tmp_path / "restart.h5"
+    assert cli(["run", str(restart), "--graph", str(graph), "-o", str(output)]) == 0
+    positions = read_trajectory(output).node_position
+    np.testing.assert_allclose(positions[0], start, rtol=0, atol=1e-15)
+    assert np.abs(positions - start).max() <= 1e-9 * LENGTH
+    other = _graph(tmp_path)  # the 9-node rod
+    capsys.readouterr()
+    refused = tmp_path / "refused.h5"
+    assert cli(["run", str(restart), "--graph", str(other), "-o", str(refused)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "initial.from" in error[0] and "another graph" in error[0]
+    assert not refused.exists()

@@ -14,6 +14,7 @@ naming the file and the key path.
 | `...point[].profile` | time profile multiplying the load (below) | `constant` |
 | `initial.velocity[]` | `nodes`/`select` (all), `velocity`, `angular_velocity`, `center` | 0 |
 | `initial.rotation` | `{axis, angle (rad), center (m)}`: rest shape turned, nonlinear_full | none |
+| `initial.from` | `{file: TRAJ.h5, frame (-1: last) or time (s)}`: a stored frame's shape | none |
 | `support.rotation` | `{axis, rate (rad/s), center (m), profile}` of the rigid support | none |
 | `support.translation` | `{velocity (m/s), profile}`; combines with `rotation` | none |
 | `support.keyframes[]` | `{time (s), position (m), rotation (rad vector)}`, C2 spline | none |
@@ -148,6 +149,18 @@ class InitialTurnConfig:
 
 
 @dataclass(frozen=True)
+class InitialFromConfig:
+    """``initial.from``: the run starts from the positions and rotations of one stored
+    frame of a previous run's trajectory ``file`` (``frame`` index, -1 the last, or the
+    frame nearest ``time`` s)."""
+
+    file: Path
+    frame: int | None
+    time: float | None
+    key_path: str
+
+
+@dataclass(frozen=True)
 class RotationMotionConfig:
     """Rotation about ``axis`` (unit) through ``center`` at ``rate`` (rad/s) times the profile."""
 
@@ -235,6 +248,7 @@ class ScenarioConfig:
     output: OutputConfig
     initial_velocity: tuple[InitialVelocityConfig, ...] = ()
     initial_turn: InitialTurnConfig | None = None
+    initial_from: InitialFromConfig | None = None
     support: SupportConfig | None = None
     solver: SolverConfig = SolverConfig()
     checks: ChecksConfig = ChecksConfig()
@@ -327,11 +341,29 @@ def _read_time(node: Mapping) -> TimeConfig:
     return TimeConfig(dt=dt, steps=steps)
 
 
-def _read_initial(node: Mapping | None
-                  ) -> tuple[tuple[InitialVelocityConfig, ...], InitialTurnConfig | None]:
-    """``initial``: its velocities and its turn of the rest shape (None when absent)."""
+def _read_initial(node: Mapping | None, folder: Path
+                  ) -> tuple[tuple[InitialVelocityConfig, ...], InitialTurnConfig | None,
+                             InitialFromConfig | None]:
+    """``initial``: its velocities, its turn of the rest shape and the stored frame it
+    starts from (None when absent)."""
     if node is None:
-        return (), None
+        return (), None, None
+    start = None
+    if node.has("from"):
+        source = node.child("from")
+        name = source.take_str("file")
+        path = folder / name
+        if not path.is_file():
+            raise source.error(f"no such file {str(path)!r} (relative to the scenario's "
+                               "folder); give a trajectory made by rodsim run", "file")
+        if source.has("frame") and source.has("time"):
+            raise source.error("give frame or time, not both")
+        start = InitialFromConfig(
+            file=path, frame=source.take_int("frame", None) if source.has("frame") else None,
+            time=(source.take_float("time", nonnegative=True) if source.has("time")
+                  else None),
+            key_path=source.path)
+        source.finish()
     turn = None
     rotation = node.child("rotation", None)
     if rotation is not None:
@@ -340,6 +372,8 @@ def _read_initial(node: Mapping | None
                                  center=rotation.take_vector("center", ZERO),
                                  key_path=rotation.path)
         rotation.finish()
+        if start is not None:
+            raise node.error("give rotation or from, not both")
     entries = []
     for item in node.children("velocity", []):
         entries.append(InitialVelocityConfig(
@@ -351,7 +385,7 @@ def _read_initial(node: Mapping | None
         ))
         item.finish()
     node.finish()
-    return tuple(entries), turn
+    return tuple(entries), turn, start
 
 
 def _unit(node: Mapping, key: str) -> Vector3:
@@ -519,7 +553,8 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
     if analysis == "static" and method not in STATIC_METHODS:
         raise root.error(f"method {method} has no static solve; use method: "
                          f"{' or '.join(STATIC_METHODS)} with analysis: static", "analysis")
-    initial_velocity, initial_turn = _read_initial(root.child("initial", None))
+    initial_velocity, initial_turn, initial_from = _read_initial(root.child("initial", None),
+                                                                 path.parent)
     config = ScenarioConfig(
         loads=_read_loads(root.child("loads", None)),
         damping=_read_damping(root.child("damping", None)),
@@ -529,6 +564,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
         output=_read_output(root.child("output", None)),
         initial_velocity=initial_velocity,
         initial_turn=initial_turn,
+        initial_from=initial_from,
         support=_read_support(root.child("support", None), path.parent),
         solver=_read_solver(root.child("solver", None)),
         checks=_read_checks(root.child("checks", None)),

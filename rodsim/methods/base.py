@@ -58,8 +58,8 @@ class Model:
     ``edge_nodes`` (E, 2), needed by ``modal_warping_edges`` only; ``graph`` (the
     ``RodGraph``), needed by ``modal_chain`` and ``nonlinear_full``; ``loads`` the
     scenario's ``LoadSet`` as given (world axes, gravity itself rather than a moving
-    support's inertial patterns), needed by ``nonlinear_full``; ``initial_turn`` its
-    start from a turned rest shape (``initial.rotation``), or None.
+    support's inertial patterns), needed by ``nonlinear_full``; ``initial_pose`` its
+    start away from the rest shape (``initial.rotation`` or ``initial.from``), or None.
     """
 
     rest_position: np.ndarray
@@ -73,7 +73,7 @@ class Model:
     edge_nodes: np.ndarray | None = None
     graph: object = None
     loads: object = None
-    initial_turn: object = None  # ``scene.initial_pose.InitialTurn`` (nonlinear_full) or None
+    initial_pose: object = None  # ``scene.initial_pose.InitialPose`` (nonlinear_full) or None
 
 
 

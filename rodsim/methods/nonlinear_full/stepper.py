@@ -168,9 +168,9 @@ class NonlinearFullStepper:
     def __init__(self, graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
                  damping: DampingConfig | None = None, dt: float,
                  solver: SolverConfig | None = None, motion=None,
-                 initial_turn=None) -> None:
+                 initial_pose=None) -> None:
         self.model = NonlinearModel(graph, loads=loads, fixed_dof=fixed_dof, damping=damping)
-        self.initial_turn = initial_turn  # ``scene.initial_pose.InitialTurn`` or None
+        self.initial_pose = initial_pose  # ``scene.initial_pose.InitialPose`` or None
         self.supports = Supports(self.model.rest, self.model.fixed, motion)
         self.dt = float(dt)
         self.solver = solver or SolverConfig()
@@ -208,16 +208,15 @@ class NonlinearFullStepper:
                      q_ddot=a.ravel().copy(), force=vdot.ravel().copy(), work=work)
 
     def initial_state(self, velocity: np.ndarray) -> State:
-        """The rest state (supports at their t = 0 pose), or the rest shape turned rigidly
-        (``initial_turn``), with node velocities (N, 6) (m/s, rad/s, world; the fixed DOFs
-        take the support's) and the consistent accelerations
+        """The rest state (supports at their t = 0 pose), or ``initial_pose`` (a turned
+        rest shape, a stored frame), with node velocities (N, 6) (m/s, rad/s, world; the
+        fixed DOFs take the support's) and the consistent accelerations
         M^-1 (f_ext - f_int - h(v) - f_damp) at the free DOFs."""
         model = self.model
         prescribed = self.supports.at(0.0)
         start, frames = self.rest, np.repeat(np.eye(3)[None], model.node_count, axis=0)
-        if self.initial_turn is not None:
-            start = self.initial_turn.positions(self.rest)
-            frames = np.repeat(self.initial_turn.rotation[None], model.node_count, axis=0)
+        if self.initial_pose is not None:
+            start, frames = self.initial_pose.position, self.initial_pose.rotation
         position, rotation = self.supports.impose(prescribed, start, frames)
         fixed = model.fixed
         velocity = np.where(fixed, prescribed.velocity, np.asarray(velocity, dtype=float))
@@ -376,5 +375,5 @@ def stepper_for_model(model) -> NonlinearFullStepper:
     return NonlinearFullStepper(model.graph, loads=model.loads,
                                 fixed_dof=fixed_dof_mask(model.graph), damping=model.damping,
                                 dt=model.dt, solver=model.solver, motion=model.forcing.motion,
-                                initial_turn=model.initial_turn)
+                                initial_pose=model.initial_pose)
 
