@@ -185,13 +185,15 @@ def build_model(scenario, graph, basis):
         inertial = inertial_patterns(mass, graph.node_position,
                                      pivot if pivot is not None else [0.0, 0.0, 0.0])
     forcing = build_forcing(loads, motion=motion, inertial=inertial)
+    from rodsim.scene.handles import build_handles
     from rodsim.scene.initial_pose import initial_pose
 
     return Model(rest_position=graph.node_position, mass=mass, stiffness=stiffness,
                  basis=basis, forcing=forcing, damping=scenario.damping,
                  dt=scenario.time.dt, solver=scenario.solver, edge_nodes=graph.edge_nodes,
                  graph=graph, loads=loads,
-                 initial_pose=initial_pose(scenario, graph, fixed))
+                 initial_pose=initial_pose(scenario, graph, fixed),
+                 handles=build_handles(scenario, graph, fixed))
 
 
 def _read_basis(args, scenario, graph):

@@ -15,6 +15,7 @@ naming the file and the key path.
 | `initial.velocity[]` | `nodes`/`select` (all), `velocity`, `angular_velocity`, `center` | 0 |
 | `initial.rotation` | `{axis, angle (rad), center (m)}`: rest shape turned, nonlinear_full | none |
 | `initial.from` | `{file: TRAJ.h5, frame (-1: last) or time (s)}`: a stored frame's shape | none |
+| `handles[]` | `nodes`/`select`, own `rotation`/`translation`/`keyframes`; nonlinear_full | none |
 | `support.rotation` | `{axis, rate (rad/s), center (m), profile}` of the rigid support | none |
 | `support.translation` | `{velocity (m/s), profile}`; combines with `rotation` | none |
 | `support.keyframes[]` | `{time (s), position (m), rotation (rad vector)}`, C2 spline | none |
@@ -205,6 +206,17 @@ class SupportConfig:
 
 
 @dataclass(frozen=True)
+class HandleConfig:
+    """``handles[]``: the constrained nodes ``selector`` picks move with ``motion`` (a
+    ``SupportConfig`` without body: rotation about its own center, translation, or
+    keyframes), each handle on its own; a ``fix: position`` node turns freely."""
+
+    selector: NodeSelector
+    motion: SupportConfig
+    key_path: str
+
+
+@dataclass(frozen=True)
 class SolverConfig:
     """``iterations`` and relative ``tolerance`` of modal_warping's implicit force rotation;
     ``spectral_radius`` of linear_full's generalized-alpha (1: no numerical damping)."""
@@ -250,6 +262,7 @@ class ScenarioConfig:
     initial_turn: InitialTurnConfig | None = None
     initial_from: InitialFromConfig | None = None
     support: SupportConfig | None = None
+    handles: tuple[HandleConfig, ...] = ()
     solver: SolverConfig = SolverConfig()
     checks: ChecksConfig = ChecksConfig()
     render: dict = field(default_factory=dict, hash=False)
@@ -476,6 +489,18 @@ def _read_support(node: Mapping | None, folder: Path = Path(".")) -> SupportConf
                          body=body)
 
 
+def _read_handles(items: list[Mapping]) -> tuple[HandleConfig, ...]:
+    handles = []
+    for item in items:
+        selector = _read_node_choice(item, required=True)
+        if item.has("body"):
+            raise item.error("a handle has no body; a drawn body belongs to support.body",
+                             "body")
+        handles.append(HandleConfig(selector=selector, motion=_read_support(item),
+                                    key_path=item.path))
+    return tuple(handles)
+
+
 def _read_output(node: Mapping | None) -> OutputConfig:
     if node is None:
         return OutputConfig()
@@ -566,6 +591,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
         initial_turn=initial_turn,
         initial_from=initial_from,
         support=_read_support(root.child("support", None), path.parent),
+        handles=_read_handles(root.children("handles", [])),
         solver=_read_solver(root.child("solver", None)),
         checks=_read_checks(root.child("checks", None)),
         render=render,

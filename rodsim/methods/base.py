@@ -74,6 +74,7 @@ class Model:
     graph: object = None
     loads: object = None
     initial_pose: object = None  # ``scene.initial_pose.InitialPose`` (nonlinear_full) or None
+    handles: tuple = ()  # ``scene.handles.Handle`` each (nonlinear_full)
 
 
 

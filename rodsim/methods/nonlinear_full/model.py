@@ -86,8 +86,8 @@ def _pose_function(motion):
 @dataclass(frozen=True)
 class Prescribed:
     """Prescribed values at one time for every node (used where ``Supports`` fixes them):
-    positions (N, 3) m, the rotation (3, 3) of the rotation-fixed nodes, velocities and
-    accelerations (N, 6) (m/s, rad/s; m/s^2, rad/s^2)."""
+    positions (N, 3) m, the rotations (N, 3, 3) of the rotation-fixed nodes, velocities
+    and accelerations (N, 6) (m/s, rad/s; m/s^2, rad/s^2)."""
 
     position: np.ndarray
     rotation: np.ndarray
@@ -95,11 +95,29 @@ class Prescribed:
     acceleration: np.ndarray
 
 
+def _rigid(pose: MotionState, points: np.ndarray):
+    """(positions (n, 3), velocities (n, 6), accelerations (n, 6)) of body points at rest
+    positions ``points`` (n, 3) carried by the rigid motion ``pose``."""
+    arm = (points - pose.pivot) @ pose.rotation.T
+    omega, alpha = pose.angular_velocity, pose.angular_acceleration
+    velocity = np.empty((points.shape[0], 6))
+    acceleration = np.empty((points.shape[0], 6))
+    velocity[:, :3] = np.cross(omega, arm) + pose.velocity
+    velocity[:, 3:] = omega
+    acceleration[:, :3] = (np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
+                           + pose.acceleration)
+    acceleration[:, 3:] = alpha
+    return arm + pose.pivot + pose.offset, velocity, acceleration
+
+
 class Supports:
     """The fixed DOFs ``fixed`` (N, 6) of nodes at ``rest`` (N, 3), at rest or carried by
-    ``motion`` (see ``_pose_function``). Rotations are fixed all three or none."""
+    ``motion`` (see ``_pose_function``), and the handles ``handles`` ((nodes (n,), motion)
+    pairs: those nodes carried by their own motion instead). Rotations are fixed all
+    three or none."""
 
-    def __init__(self, rest: np.ndarray, fixed: np.ndarray, motion=None) -> None:
+    def __init__(self, rest: np.ndarray, fixed: np.ndarray, motion=None,
+                 handles: tuple = ()) -> None:
         rotation = fixed[:, 3:]
         partial = np.flatnonzero(rotation.any(axis=1) & ~rotation.all(axis=1))
         if partial.size:
@@ -109,32 +127,33 @@ class Supports:
         self.rest = rest
         self.position_mask = fixed[:, :3]
         self.rotation_nodes = rotation.all(axis=1)
-        self.moving = motion is not None
+        self.moving = motion is not None or bool(handles)
         self._pose = _pose_function(motion) if motion is not None else None
+        self._handles = tuple((np.asarray(nodes), _pose_function(handle_motion))
+                              for nodes, handle_motion in handles)
 
     def at(self, t: float) -> Prescribed:
         """The prescribed values at time t (s)."""
         count = self.rest.shape[0]
         if self._pose is None:
-            return Prescribed(self.rest, np.eye(3), np.zeros((count, 6)), np.zeros((count, 6)))
-        pose = self._pose(t)
-        arm = (self.rest - pose.pivot) @ pose.rotation.T
-        omega, alpha = pose.angular_velocity, pose.angular_acceleration
-        velocity = np.empty((count, 6))
-        acceleration = np.empty((count, 6))
-        velocity[:, :3] = np.cross(omega, arm) + pose.velocity
-        velocity[:, 3:] = omega
-        acceleration[:, :3] = (np.cross(alpha, arm) + np.cross(omega, np.cross(omega, arm))
-                               + pose.acceleration)
-        acceleration[:, 3:] = alpha
-        return Prescribed(arm + pose.pivot + pose.offset, pose.rotation, velocity, acceleration)
+            position, rotation = self.rest.copy(), np.repeat(np.eye(3)[None], count, axis=0)
+            velocity, acceleration = np.zeros((count, 6)), np.zeros((count, 6))
+        else:
+            pose = self._pose(t)
+            position, velocity, acceleration = _rigid(pose, self.rest)
+            rotation = np.repeat(pose.rotation[None], count, axis=0)
+        for nodes, handle_pose in self._handles:
+            pose = handle_pose(t)
+            position[nodes], velocity[nodes], acceleration[nodes] = _rigid(pose, self.rest[nodes])
+            rotation[nodes] = pose.rotation
+        return Prescribed(position, rotation, velocity, acceleration)
 
     def impose(self, prescribed: Prescribed, position: np.ndarray, rotation: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
         """Copies of ``position`` (N, 3) and ``rotation`` (N, 3, 3) with the fixed DOFs set."""
         position = np.where(self.position_mask, prescribed.position, position)
         rotation = rotation.copy()
-        rotation[self.rotation_nodes] = prescribed.rotation
+        rotation[self.rotation_nodes] = prescribed.rotation[self.rotation_nodes]
         return position, rotation
 
 

@@ -161,6 +161,10 @@ class NonlinearFullStepper:
         motion: the support's motion (an object with ``state(t)`` such as
             ``rodsim.scene.supports.support_motion``'s, or a callable t -> ``MotionState`` or
             (Q, pivot, offset)); the fixed DOFs follow it. None: they stay at rest.
+        initial_pose: where the run starts (``rodsim.scene.initial_pose.InitialPose``),
+            None for the rest shape.
+        handles: ``rodsim.scene.handles.Handle`` each: their nodes' fixed DOFs follow
+            their own motion instead.
     """
 
     method = "nonlinear_full"
@@ -168,10 +172,11 @@ class NonlinearFullStepper:
     def __init__(self, graph: RodGraph, *, loads: LoadSet, fixed_dof: np.ndarray,
                  damping: DampingConfig | None = None, dt: float,
                  solver: SolverConfig | None = None, motion=None,
-                 initial_pose=None) -> None:
+                 initial_pose=None, handles: tuple = ()) -> None:
         self.model = NonlinearModel(graph, loads=loads, fixed_dof=fixed_dof, damping=damping)
         self.initial_pose = initial_pose  # ``scene.initial_pose.InitialPose`` or None
-        self.supports = Supports(self.model.rest, self.model.fixed, motion)
+        self.supports = Supports(self.model.rest, self.model.fixed, motion,
+                                 tuple((handle.nodes, handle.motion) for handle in handles))
         self.dt = float(dt)
         self.solver = solver or SolverConfig()
         self.scheme = GeneralizedAlpha.from_spectral_radius(self.solver.spectral_radius)
@@ -375,5 +380,5 @@ def stepper_for_model(model) -> NonlinearFullStepper:
     return NonlinearFullStepper(model.graph, loads=model.loads,
                                 fixed_dof=fixed_dof_mask(model.graph), damping=model.damping,
                                 dt=model.dt, solver=model.solver, motion=model.forcing.motion,
-                                initial_pose=model.initial_pose)
+                                initial_pose=model.initial_pose, handles=model.handles)
 
