@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from test_nonlinear_full_common import STEEL, lattice, loads_of, rod, stepper
 
-from rodsim.config.scenario import ProfileConfig
+from rodsim.config.common import ProfileConfig
 from rodsim.config.structure import MaterialConfig
 from rodsim.reference import pendulum
 from rodsim.scene.loads import Profile

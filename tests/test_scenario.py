@@ -9,7 +9,8 @@ import pytest
 from scipy.integrate import quad
 
 from rodsim.config import load_scenario
-from rodsim.config.scenario import METHODS, ProfileConfig
+from rodsim.config.common import ProfileConfig
+from rodsim.config.scenario import METHODS
 from rodsim.errors import InputError
 from rodsim.scene.loads import Profile
 

@@ -64,7 +64,8 @@ def test_the_world_velocity_adds_the_rigid_spin(rod):
 
 
 def _support(rate: float):
-    from rodsim.config.scenario import ProfileConfig, RotationMotionConfig, SupportConfig
+    from rodsim.config.common import ProfileConfig
+    from rodsim.config.motion import RotationMotionConfig, SupportConfig
 
     return SupportConfig(rotation=RotationMotionConfig(axis=(0.0, 0.0, 1.0), rate=rate,
                                                        center=(0.0, 0.0, 0.0),

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rodsim.config.scenario import ProfileConfig
+from rodsim.config.common import ProfileConfig
 from rodsim.scene.loads import LoadPattern, LoadSet, Profile, build_forcing
 from rodsim.scene.supports import INERTIAL_PATTERN_COUNT, AxisMotion, KeyframeMotion
 

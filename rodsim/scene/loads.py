@@ -18,7 +18,8 @@ from functools import cached_property
 
 import numpy as np
 
-from rodsim.config.scenario import ProfileConfig, ScenarioConfig
+from rodsim.config.common import ProfileConfig
+from rodsim.config.scenario import ScenarioConfig
 from rodsim.errors import InputError
 from rodsim.geometry.graph import RodGraph
 

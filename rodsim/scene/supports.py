@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from rodsim.config.scenario import SupportConfig
+from rodsim.config.motion import SupportConfig
 from rodsim.rotations import compose, exp_map, left_jacobian, skew
 from rodsim.scene.loads import DOF_PER_NODE, Profile
 
