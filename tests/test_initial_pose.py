@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,15 +103,7 @@ def test_starts_the_model_cannot_hold_are_refused_with_one_line(tmp_path, capsys
     assert not output.exists()
 
 
-PAPER = """\
-geometry:
-  line: {start: [0.0, 0.0, 0.0], end: [0.2, 0.0, 0.0], nodes: 32}
-section: {shape: circle, diameter: 0.004}
-material: {density: 1100.0, youngs_modulus: 11.0e6, poisson_ratio: 0.5}
-constraints:
-  - {nodes: [0], fix: all}
-modes: {count: 8}
-"""
+PAPER_ROD = Path(__file__).resolve().parents[1] / "configs" / "structures" / "paper_rod.yaml"
 
 
 def test_a_run_restarted_from_a_settled_state_stays_there(tmp_path, capsys):
@@ -118,10 +111,8 @@ def test_a_run_restarted_from_a_settled_state_stays_there(tmp_path, capsys):
     static: the tip 0.56 L down, far from rest), then 100 steps of dynamics at dt = 1/30
     started from its last frame (``initial.from``): no node moves more than 1e-9 L. A
     frame of another graph is refused with one line."""
-    structure = tmp_path / "paper.yaml"
-    structure.write_text(PAPER)
     graph = tmp_path / "paper.h5"
-    assert cli(["build", "--config", str(structure), "-o", str(graph)]) == 0
+    assert cli(["build", "--config", str(PAPER_ROD), "-o", str(graph)]) == 0
     static = tmp_path / "static.yaml"
     static.write_text("loads: {gravity: [0.0, -9.8, 0.0]}\nmethod: nonlinear_full\n"
                       "analysis: static\noutput: {fields: [position, rotation]}\n")
