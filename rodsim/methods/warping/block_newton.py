@@ -65,8 +65,9 @@ def _solve_factored(matrix, component, pivot, values, base):
         values[base + row] = total / matrix[component, row, row]
 
 # A moving support's coupled load maps, kept out of line: written inside ``_newton`` they
-# slowed the fixed-support step (measured 1.4-1.7x on blub_fish), whose inlined pass
-# LLVM then optimized less well.
+# slowed the fixed-support step 1.4-1.7x on blub_fish in paired runs (against 1.0-1.1x
+# out of line, within the machine's noise), though they never run there: most likely the
+# inlined pass beside them was optimized differently.
 @numba.njit(**JIT)
 def _coupled_trial(q_hat, load_matrices, force, trial, base, m):
     """trial = q^ + B0 f on the component's slice base .. base + m."""
