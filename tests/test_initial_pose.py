@@ -137,3 +137,44 @@ def test_a_run_restarted_from_a_settled_state_stays_there(tmp_path, capsys):
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "initial.from" in error[0] and "another graph" in error[0]
     assert not refused.exists()
+
+
+@pytest.mark.parametrize("method", ["modal_warping", "linear_modal"])
+def test_a_modal_run_restarted_from_its_own_settled_state_stays_there(tmp_path, capsys,
+                                                                      method):
+    """The paper rod settled under 9.8 m/s^2 by 40 s of heavily damped steps (mass damping
+    4/s: e^-160 of the fall is left), then restarted from its last stored frame with the
+    same modes: 100 steps move no node more than 1e-9 L. The amplitudes come back from
+    the stored rotations (w = Psi q). A frame of nonlinear_full, a shape no 8 modes make,
+    is refused with one line."""
+    graph, modes = tmp_path / "paper.h5", tmp_path / "modes.h5"
+    assert cli(["build", "--config", str(PAPER_ROD), "-o", str(graph)]) == 0
+    assert cli(["modes", str(graph), "--config", str(PAPER_ROD), "-o", str(modes)]) == 0
+    # modal_warping's Newton tolerance tightened from 1e-8: at 1e-8 the settled state
+    # itself is only that close to equilibrium, and the restart moved 8e-9 L.
+    common = ("loads: {gravity: [0.0, -9.8, 0.0]}\ndamping: {mass: 4.0}\n"
+              "solver: {tolerance: 1.0e-12}\n"
+              f"method: {method}\noutput: {{every: 1, fields: [position, rotation]}}\n")
+    settle = tmp_path / "settle.yaml"
+    settle.write_text(common + "time: {dt: 0.0333333333333333, steps: 1200}\n")
+    settled = tmp_path / "settled.h5"
+    run = ["--graph", str(graph), "--modes", str(modes)]
+    assert cli(["run", str(settle), *run, "-o", str(settled)]) == 0
+    start = read_trajectory(settled).node_position[-1]
+    restart = tmp_path / "restart.yaml"
+    restart.write_text(common + "time: {dt: 0.0333333333333333, steps: 100}\n"
+                       "initial: {from: {file: settled.h5}}\n")
+    output = tmp_path / "restart.h5"
+    assert cli(["run", str(restart), *run, "-o", str(output)]) == 0
+    positions = read_trajectory(output).node_position
+    assert np.abs(positions - start).max() <= 1e-9 * LENGTH
+    full = tmp_path / "full.yaml"
+    full.write_text(common.replace(method, "nonlinear_full")
+                    + "time: {dt: 0.0333333333333333, steps: 3}\n")
+    assert cli(["run", str(full), "--graph", str(graph), "-o", str(tmp_path / "full.h5")]) == 0
+    restart.write_text(restart.read_text().replace("settled.h5", "full.h5"))
+    capsys.readouterr()
+    assert cli(["run", str(restart), *run, "-o", str(tmp_path / "refused.h5")]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "from every shape of these 8 modes" in error[0]
+    assert not (tmp_path / "refused.h5").exists()

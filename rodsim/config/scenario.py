@@ -374,6 +374,9 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
                          f"{' or '.join(STATIC_METHODS)} with analysis: static", "analysis")
     initial_velocity, initial_turn, initial_from = _read_initial(root.child("initial", None),
                                                                  path.parent)
+    if analysis == "static" and (initial_turn or initial_from):
+        raise root.error("a static analysis loads the rest shape; drop initial.rotation and "
+                         "initial.from, or use analysis: dynamic", "initial")
     config = ScenarioConfig(
         loads=_read_loads(root.child("loads", None)),
         damping=_read_damping(root.child("damping", None)),

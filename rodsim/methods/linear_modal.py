@@ -90,7 +90,28 @@ class LinearModalStepper:
         velocity = support_frame_velocity(self.forcing, self.rest, velocity)
         m = self.eigenvalue.size
         q_dot = self.model.basis.matrix.T @ (self.model.mass @ velocity.ravel())
-        return State(time=0.0, q=np.zeros(m), q_dot=q_dot)
+        pose = self.model.initial_pose
+        q = np.zeros(m) if pose is None else self._posed_amplitudes(pose)
+        return State(time=0.0, q=q, q_dot=q_dot)
+
+    def _posed_amplitudes(self, pose) -> np.ndarray:
+        """(m,) amplitudes of a stored frame (``scene.initial_pose.InitialPose``): least
+        squares on its rotations w = Psi q (the same in every modal method), refused
+        (``InputError``) where the shape they give is more than 1e-6 of the structure's
+        size from the frame: a frame of another basis or method."""
+        from rodsim.errors import InputError
+        from rodsim.rotations import log_map
+
+        q = np.linalg.lstsq(self._rotation_rows, log_map(pose.rotation).ravel(),
+                            rcond=None)[0]
+        state = State(time=0.0, q=q, q_dot=np.zeros_like(q))
+        size = float(np.linalg.norm(np.ptp(self.rest, axis=0))) or 1.0
+        off = float(np.abs(self.positions(state) - pose.position).max())
+        if not off <= 1e-6 * size:
+            raise InputError(f"{pose.where}: the stored shape is {off:.3g} m from every shape "
+                             f"of these {q.size} modes ({self.method}); start it with the modes "
+                             "and method that made it, or with nonlinear_full")
+        return q
 
     # -- stepping -----------------------------------------------------------------------------
     def _maps(self, t: float) -> tuple[np.ndarray, np.ndarray] | None:

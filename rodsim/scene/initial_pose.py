@@ -14,17 +14,23 @@ from rodsim.config.scenario import ScenarioConfig
 from rodsim.errors import InputError
 from rodsim.rotations import exp_map
 
-# The methods that can start away from the rest shape: the geometrically exact full model.
-POSED_START_METHODS = ("nonlinear_full",)
+# The methods that start from a turned rest shape: the geometrically exact full model.
+TURNED_START_METHODS = ("nonlinear_full",)
+# ... and from a stored frame: also the modal methods, when the frame is a shape of their
+# modes (a frame of a run with the same modes: ``LinearModalStepper.initial_state``).
+STORED_START_METHODS = ("nonlinear_full", "modal_warping", "modal_warping_edges",
+                        "modal_warping_explicit", "linear_modal")
 
 
 @dataclass(frozen=True)
 class InitialPose:
     """Where a run starts: node positions ``position`` (N, 3) m and node frames
-    ``rotation`` (N, 3, 3) (each turning its rest frame), world axes."""
+    ``rotation`` (N, 3, 3) (each turning its rest frame), world axes; ``where`` names the
+    scenario key (for a method's own refusal)."""
 
     position: np.ndarray
     rotation: np.ndarray
+    where: str = "initial"
 
 
 def initial_pose(scenario: ScenarioConfig, graph, fixed_dof: np.ndarray
@@ -37,9 +43,10 @@ def initial_pose(scenario: ScenarioConfig, graph, fixed_dof: np.ndarray
     if config is None:
         return None
     where = f"{scenario.source}: {config.key_path}"
-    if scenario.method not in POSED_START_METHODS:
+    methods = TURNED_START_METHODS if scenario.initial_turn else STORED_START_METHODS
+    if scenario.method not in methods:
         raise InputError(f"{where}: method {scenario.method} starts from the rest shape; use "
-                         f"method: {' or '.join(POSED_START_METHODS)}, or drop it")
+                         f"method: {' or '.join(methods)}, or drop it")
     if scenario.support is not None:
         raise InputError(f"{where}: a posed start with a moving support is not supported; "
                          "drop support: or this key")
@@ -49,7 +56,8 @@ def initial_pose(scenario: ScenarioConfig, graph, fixed_dof: np.ndarray
         rotation = exp_map(turn.angle * np.asarray(turn.axis))
         center = np.asarray(turn.center, dtype=np.float64)
         pose = InitialPose(position=(rest - center) @ rotation.T + center,
-                           rotation=np.repeat(rotation[None], rest.shape[0], axis=0))
+                           rotation=np.repeat(rotation[None], rest.shape[0], axis=0),
+                           where=where)
     else:
         pose = _stored_pose(scenario.initial_from, graph, where)
     _check_fixed(pose, rest, fixed_dof, where)
@@ -76,7 +84,7 @@ def _stored_pose(config, graph, where: str) -> InitialPose:
             raise InputError(f"{where}: frame {frame} is not in {config.file.name} "
                              f"({count} frames); give -{count} .. {count - 1}")
     return InitialPose(position=np.array(stored.node_position[frame], dtype=np.float64),
-                       rotation=exp_map(stored.node_rotation[frame]))
+                       rotation=exp_map(stored.node_rotation[frame]), where=where)
 
 
 def _check_fixed(pose: InitialPose, rest: np.ndarray, fixed_dof: np.ndarray, where: str):

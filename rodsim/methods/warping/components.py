@@ -71,6 +71,9 @@ class ComponentStepper:
         if model.forcing.motion is not None:
             raise InputError("support: a moving support needs a global modal basis; compute "
                              "the modes without modes.per_component")
+        if model.initial_pose is not None:
+            raise InputError(f"{model.initial_pose.where}: a per-component basis starts from "
+                             "the rest shape; compute the modes without modes.per_component")
         basis: ComponentModalBasis = model.basis
         self.model, self.method, self.basis = model, method, basis
         self.implicit = method == "modal_warping"
