@@ -178,3 +178,25 @@ def test_a_modal_run_restarted_from_its_own_settled_state_stays_there(tmp_path, 
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "from every shape of these 8 modes" in error[0]
     assert not (tmp_path / "refused.h5").exists()
+
+
+def test_compare_names_the_scenario_it_needs_when_a_start_file_is_relative(tmp_path, capsys):
+    """``rodsim compare`` reads a run's scenario back from the trajectory, away from the
+    folder its ``initial.from`` file is relative to: one line saying to pass --config, and
+    with --config the comparison runs."""
+    graph = _graph(tmp_path)
+    first, scenario = tmp_path / "first.h5", _scenario(tmp_path, angle=0.3, duration=0.02)
+    scenario.write_text(scenario.read_text().replace("[position]", "[position, rotation]"))
+    assert cli(["run", str(scenario), "--graph", str(graph), "-o", str(first)]) == 0
+    restart = tmp_path / "restart.yaml"
+    restart.write_text(f"loads: {{gravity: [0.0, -9.8, 0.0]}}\nmethod: nonlinear_full\n"
+                       f"time: {{dt: {DT}, steps: 5}}\ninitial: {{from: {{file: first.h5}}}}\n"
+                       "output: {every: 1, fields: [position, rotation], energy: false}\n")
+    second = tmp_path / "second.h5"
+    assert cli(["run", str(restart), "--graph", str(graph), "-o", str(second)]) == 0
+    capsys.readouterr()
+    compare = ["compare", str(second), "--reference", "full", "--graph", str(graph)]
+    assert cli(compare) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "pass --config SCENARIO.yaml" in error[0]
+    assert cli([*compare, "--config", str(restart)]) == 0

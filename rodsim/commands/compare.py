@@ -62,10 +62,16 @@ def _scenario(args, trajectory):
 
         raise InputError(f"{args.trajectory}: records no scenario text; pass --config "
                          "SCENARIO.yaml")
+    from rodsim.errors import InputError
+
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"{Path(args.trajectory).stem}.scenario.yaml"
         path.write_text(text)
-        return load_scenario(path)
+        try:
+            return load_scenario(path)
+        except InputError as error:  # files it names are relative to a folder not recorded
+            raise InputError(f"{error} (read back from {args.trajectory}, away from the "
+                             "files it names: pass --config SCENARIO.yaml)") from None
 
 
 def _straight_cantilever(graph):
