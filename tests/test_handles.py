@@ -104,3 +104,16 @@ def test_bad_handles_are_refused_with_one_line(tmp_path, capsys, handles, method
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "handles[" in error[0] and message in error[0], error
     assert not output.exists()
+
+
+def test_handles_in_a_static_analysis_are_refused(tmp_path, capsys):
+    handles = "handles:\n  - {nodes: [0], translation: {velocity: [0.1, 0, 0]}}\n"
+    _, graph, scenario = _files(tmp_path, handles)
+    scenario.write_text(scenario.read_text().replace(
+        "time: {dt: 0.0333333333333333, duration: 3.0}", "analysis: static"))
+    capsys.readouterr()
+    output = tmp_path / "out.h5"
+    assert cli(["run", str(scenario), "--graph", str(graph), "-o", str(output)]) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "handles" in error[0] and "analysis: static" in error[0]
+    assert not output.exists()

@@ -200,3 +200,43 @@ def test_compare_names_the_scenario_it_needs_when_a_start_file_is_relative(tmp_p
     error = capsys.readouterr().err.strip().splitlines()
     assert len(error) == 1 and "pass --config SCENARIO.yaml" in error[0]
     assert cli([*compare, "--config", str(restart)]) == 0
+
+
+@pytest.mark.parametrize("case, message", [
+    ("stored start, linear_full", "method linear_full starts from the rest shape"),
+    ("moving support", "a posed start with a moving support is not supported"),
+    ("no rotations stored", "stores no rotations"),
+    ("frame out of range", "frame 7 is not in first.h5 (3 frames)"),
+    ("static analysis", "a static analysis loads the rest shape"),
+])
+def test_stored_starts_the_run_cannot_take_are_refused_with_one_line(tmp_path, capsys, case,
+                                                                      message):
+    """Exit 2 and one line naming initial.from and the fix; no output written."""
+    graph = _graph(tmp_path)
+    first, scenario = tmp_path / "first.h5", _scenario(tmp_path, angle=0.3, duration=2 * DT)
+    if case != "no rotations stored":
+        scenario.write_text(scenario.read_text().replace("[position]", "[position, rotation]"))
+    assert cli(["run", str(scenario), "--graph", str(graph), "-o", str(first)]) == 0
+    frame = 7 if case == "frame out of range" else -1
+    text = ("loads: {gravity: [0.0, -9.8, 0.0]}\n"
+            f"method: {'linear_full' if 'linear_full' in case else 'nonlinear_full'}\n"
+            f"initial: {{from: {{file: first.h5, frame: {frame}}}}}\n")
+    if case == "static analysis":
+        text += "analysis: static\n"
+    else:
+        text += f"time: {{dt: {DT}, steps: 2}}\n"
+    if case == "moving support":
+        text += "support: {translation: {velocity: [0.1, 0.0, 0.0]}}\n"
+    restart = tmp_path / "restart.yaml"
+    restart.write_text(text)
+    arguments = ["run", str(restart), "--graph", str(graph), "-o", str(tmp_path / "out.h5")]
+    if "linear_full" in case:
+        modes = tmp_path / "modes.h5"
+        assert cli(["modes", str(graph), "--config", str(tmp_path / "rod_position.yaml"),
+                    "-o", str(modes)]) == 0
+        arguments += ["--modes", str(modes)]
+    capsys.readouterr()
+    assert cli(arguments) == 2
+    error = capsys.readouterr().err.strip().splitlines()
+    assert len(error) == 1 and "initial" in error[0] and message in error[0], error
+    assert not (tmp_path / "out.h5").exists()

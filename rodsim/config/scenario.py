@@ -377,6 +377,10 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
     if analysis == "static" and (initial_turn or initial_from):
         raise root.error("a static analysis loads the rest shape; drop initial.rotation and "
                          "initial.from, or use analysis: dynamic", "initial")
+    handles = _read_handles(root.children("handles", []))
+    if analysis == "static" and handles:
+        raise root.error("handles move in time; drop them for analysis: static, or use "
+                         "analysis: dynamic", "handles")
     config = ScenarioConfig(
         loads=_read_loads(root.child("loads", None)),
         damping=_read_damping(root.child("damping", None)),
@@ -388,7 +392,7 @@ def load_scenario(path: str | Path) -> ScenarioConfig:
         initial_turn=initial_turn,
         initial_from=initial_from,
         support=_read_support(root.child("support", None), path.parent),
-        handles=_read_handles(root.children("handles", [])),
+        handles=handles,
         solver=_read_solver(root.child("solver", None)),
         checks=_read_checks(root.child("checks", None)),
         render=render,

@@ -31,16 +31,15 @@ def build_handles(scenario: ScenarioConfig, graph, fixed_dof: np.ndarray
                   ) -> tuple[Handle, ...]:
     """The scenario's ``handles:`` on ``graph`` with fixed DOFs (N, 6) bool. Raises
     ``InputError`` (one line naming the handle and the fix) for a method without handles,
-    a static analysis, a handle on an unconstrained node and a node two handles claim (a
-    selection of no node is refused where it is read or selected)."""
+    a handle on an unconstrained node and a node two handles claim (a selection of no node
+    is refused where it is read or selected, handles in a static analysis where the
+    scenario is read)."""
     if not scenario.handles:
         return ()
     first = f"{scenario.source}: {scenario.handles[0].key_path}"
     if scenario.method not in HANDLE_METHODS:
         raise InputError(f"{first}: method {scenario.method} moves no node set on its own; use "
                          f"method: {' or '.join(HANDLE_METHODS)}, or support: for one base")
-    if scenario.analysis != "dynamic":
-        raise InputError(f"{first}: handles move in time; drop them for analysis: static")
     owner = np.full(graph.node_count, -1, dtype=np.int64)
     handles = []
     for index, config in enumerate(scenario.handles):
