@@ -179,11 +179,12 @@ def compose(first: np.ndarray, second: np.ndarray) -> np.ndarray:
     right = _quaternions(second)
     if first.ndim == 1:
         product = right @ _left_product(_quaternions(first)).T
-    else:
+        s, v = product[..., 0], product[..., 1:]
+    else:  # the Hamilton product, turn by turn
         left = _quaternions(first)
-        product = np.einsum("...ij,...j->...i", np.moveaxis(_left_product(
-            np.moveaxis(left, -1, 0)), (0, 1), (-2, -1)), right)
-    s, v = product[..., 0], product[..., 1:]
+        s1, v1, s2, v2 = left[..., 0], left[..., 1:], right[..., 0], right[..., 1:]
+        s = s1 * s2 - np.sum(v1 * v2, axis=-1)
+        v = s1[..., None] * v2 + s2[..., None] * v1 + np.cross(v1, v2)
     flip = np.where(s < 0.0, -1.0, 1.0)  # q and -q are one rotation: keep t <= pi
     s = flip * s
     size = np.sqrt(_squared_norm(v))  # sin(t/2)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from rodsim.methods.integrators import NewmarkIntegrator, coupled_propagator, modal_propagator
+from rodsim.methods.integrators import CoupledPropagator, NewmarkIntegrator, modal_propagator
 
 
 def _closed_form(lam: float, c: float, q0: float, v0: float, f: float, t: np.ndarray):
@@ -161,7 +161,7 @@ def test_generalized_alpha_damps_unresolved_modes_by_the_spectral_radius():
 
 def test_coupled_propagator_reduces_to_the_modal_one_and_keeps_gyroscopic_energy():
     lam, c, dt = np.array([0.0, 4.0, 900.0]), np.array([0.3, 0.3, 2.0]), 1 / 30
-    transition, load = coupled_propagator(lam, c, np.zeros((3, 3)), dt)
+    transition, load = CoupledPropagator(lam, c, dt).maps(np.zeros((3, 3)))
     single = modal_propagator(lam, c, dt)
     # Same exponentials, one 9x9 and three 4x4: agree to rounding.
     np.testing.assert_allclose(np.diag(transition[:3, :3]), single.transition[:, 0, 0],
@@ -171,7 +171,7 @@ def test_coupled_propagator_reduces_to_the_modal_one_and_keeps_gyroscopic_energy
     np.testing.assert_allclose(np.diag(load[:3]), single.load[:, 0], rtol=1e-12, atol=1e-16)
     # A skew G (Coriolis) does no work: undamped, the energy stays put over 3000 steps.
     skew = np.array([[0.0, 5.0, -1.0], [-5.0, 0.0, 2.0], [1.0, -2.0, 0.0]])
-    transition, _ = coupled_propagator(lam, np.zeros(3), skew, dt)
+    transition, _ = CoupledPropagator(lam, np.zeros(3), dt).maps(skew)
     x = np.array([0.1, -0.2, 0.01, 1.0, 0.5, -0.3])
     energy0 = 0.5 * (x[3:] @ x[3:] + lam @ x[:3] ** 2)
     for _ in range(3000):

@@ -56,14 +56,12 @@ def _scenario(args, trajectory):
     import tempfile
     from pathlib import Path
 
-    text = trajectory.attributes.get("scenario_text", "")
-    if not text:
-        from rodsim.errors import InputError
-
-        raise InputError(f"{args.trajectory}: records no scenario text; pass --config "
-                         "SCENARIO.yaml")
     from rodsim.errors import InputError
 
+    text = trajectory.attributes.get("scenario_text", "")
+    if not text:
+        raise InputError(f"{args.trajectory}: records no scenario text; pass --config "
+                         "SCENARIO.yaml")
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder) / f"{Path(args.trajectory).stem}.scenario.yaml"
         path.write_text(text)

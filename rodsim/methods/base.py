@@ -73,7 +73,7 @@ class Model:
     edge_nodes: np.ndarray | None = None
     graph: object = None
     loads: object = None
-    initial_pose: object = None  # ``scene.initial_pose.InitialPose`` (nonlinear_full) or None
+    initial_pose: object = None  # ``scene.initial_pose.InitialPose`` or None
     handles: tuple = ()  # ``scene.handles.Handle`` each (nonlinear_full)
 
 

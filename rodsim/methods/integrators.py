@@ -235,13 +235,6 @@ class CoupledPropagator:
                 exponential[:2 * m, 2 * m:] * self._load_scale)
 
 
-def coupled_propagator(eigenvalue: np.ndarray, damping: np.ndarray, gyroscopic: np.ndarray,
-                       dt: float, stiffness: np.ndarray | None = None
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """(transition (2m, 2m), load (2m, m)) of ``CoupledPropagator`` for one G and S."""
-    return CoupledPropagator(eigenvalue, damping, dt).maps(gyroscopic, stiffness)
-
-
 def advance_in_halves(attempt: Callable[[_State, float], tuple[_State | None, str]],
                       state: _State, time: float, end: float, *, number: int, dt: float,
                       method: str, advice: str, on_split: Callable[[], None],
